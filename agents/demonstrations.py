@@ -1,0 +1,317 @@
+"""Demonstration episodes in one ``.npz`` file: record, save, load (validated), append.
+
+Layout (all plain arrays, loadable with ``allow_pickle=False``):
+
+- ``observations`` (sum(T_i + 1), 6) float32: each episode's states s_0 .. s_T, concatenated;
+- ``actions`` (sum T_i, 2) float32 and ``rewards`` (sum T_i,) float32;
+- ``episode_lengths`` (m,) int64 (T_i, the number of actions), ``seeds`` (m,) int64,
+  ``successes`` (m,) bool;
+- ``metadata``: a 0-d unicode array holding a JSON object with ``format``
+  ("shepherd-phys-demos"), ``version`` (1), ``env_config``, ``policy`` and
+  ``shepherd_phys_version``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shepherd_phys.fileio import load_npz, save_npz_atomic
+
+FORMAT = "shepherd-phys-demos"
+VERSION = 1
+OBS_DIM = 6
+ACT_DIM = 2
+_KEYS = ("observations", "actions", "rewards", "episode_lengths", "seeds", "successes", "metadata")
+
+
+def _config_dict(env_config: Any) -> dict:
+    """A JSON-normalised dict of a ``ShepherdConfig`` (or of a dict already)."""
+    d = env_config if isinstance(env_config, dict) else env_config.to_dict()
+    return json.loads(json.dumps(d))
+
+
+def _package_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("shepherd-phys")
+    except Exception:  # noqa: BLE001 - not installed: still record something
+        return "unknown"
+
+
+@dataclass(frozen=True)
+class DemoEpisode:
+    """A read-only view of one recorded episode (one more observation than actions)."""
+
+    observations: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    seed: int
+    success: bool
+
+    @property
+    def terminated(self) -> bool:
+        """The env terminates only on success."""
+        return self.success
+
+    @property
+    def truncated(self) -> bool:
+        return not self.success
+
+    @property
+    def steps(self) -> int:
+        return len(self.actions)
+
+    @property
+    def total_reward(self) -> float:
+        return float(self.rewards.sum())
+
+    @property
+    def reward_per_action(self) -> float:
+        return self.total_reward / max(self.steps, 1)
+
+
+@dataclass(frozen=True)
+class Demonstrations:
+    """Concatenated demonstration episodes plus metadata (see the module docstring)."""
+
+    observations: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    episode_lengths: np.ndarray
+    seeds: np.ndarray
+    successes: np.ndarray
+    metadata: dict
+
+    def __post_init__(self) -> None:
+        _validate(self._arrays(), self.metadata, source="Demonstrations")
+
+    # construction -----------------------------------------------------------------
+    @classmethod
+    def from_episodes(cls, episodes: Sequence[Any], env_config: Any, policy_name: str) -> Demonstrations:
+        """Build from ``Episode``-like objects (``observations``, ``actions``, ``rewards``, ``seed``, ``success``)."""
+        if not episodes:
+            raise ValueError("no episodes to store")
+        metadata = {
+            "format": FORMAT,
+            "version": VERSION,
+            "env_config": _config_dict(env_config),
+            "policy": str(policy_name),
+            "shepherd_phys_version": _package_version(),
+        }
+        return cls(
+            observations=np.concatenate([np.asarray(e.observations, np.float32) for e in episodes]),
+            actions=np.concatenate([np.asarray(e.actions, np.float32).reshape(-1, ACT_DIM) for e in episodes]),
+            rewards=np.concatenate([np.asarray(e.rewards, np.float32).reshape(-1) for e in episodes]),
+            episode_lengths=np.array([len(e.actions) for e in episodes], dtype=np.int64),
+            seeds=np.array([int(e.seed) for e in episodes], dtype=np.int64),
+            successes=np.array([bool(e.success) for e in episodes], dtype=bool),
+            metadata=metadata,
+        )
+
+    def extend(self, episodes: Sequence[Any]) -> Demonstrations:
+        """A new ``Demonstrations`` with ``episodes`` appended (same env config and policy)."""
+        other = Demonstrations.from_episodes(episodes, self.metadata["env_config"], self.metadata["policy"])
+        return Demonstrations(
+            observations=np.concatenate([self.observations, other.observations]),
+            actions=np.concatenate([self.actions, other.actions]),
+            rewards=np.concatenate([self.rewards, other.rewards]),
+            episode_lengths=np.concatenate([self.episode_lengths, other.episode_lengths]),
+            seeds=np.concatenate([self.seeds, other.seeds]),
+            successes=np.concatenate([self.successes, other.successes]),
+            metadata=dict(self.metadata),
+        )
+
+    # access -------------------------------------------------------------------------
+    @property
+    def n_episodes(self) -> int:
+        return len(self.episode_lengths)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of (state, action) pairs."""
+        return len(self.actions)
+
+    @property
+    def policy_name(self) -> str:
+        return str(self.metadata["policy"])
+
+    def env_config(self):
+        """The recorded ``ShepherdConfig``."""
+        from shepherd_phys.config import ShepherdConfig
+
+        return ShepherdConfig.from_dict(self.metadata["env_config"])
+
+    def state_action_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(states, actions) for supervised learning: every observation that has an action."""
+        return np.concatenate([e.observations[:-1] for e in self.episodes()]), self.actions
+
+    def episodes(self) -> list[DemoEpisode]:
+        """Per-episode views (slices of the concatenated arrays)."""
+        out = []
+        o = a = 0
+        for length, seed, success in zip(self.episode_lengths, self.seeds, self.successes):
+            n = int(length)
+            out.append(
+                DemoEpisode(
+                    observations=self.observations[o : o + n + 1],
+                    actions=self.actions[a : a + n],
+                    rewards=self.rewards[a : a + n],
+                    seed=int(seed),
+                    success=bool(success),
+                )
+            )
+            o += n + 1
+            a += n
+        return out
+
+    # disk ---------------------------------------------------------------------------
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {k: getattr(self, k) for k in _KEYS if k != "metadata"}
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write atomically; metadata goes in as a JSON unicode string (no pickling)."""
+        save_npz_atomic(path, **self._arrays(), metadata=np.array(json.dumps(self.metadata, sort_keys=True)))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Demonstrations:
+        """Load and validate; raise ``ValueError`` naming the file if anything is malformed."""
+        data = load_npz(path)
+        missing = set(_KEYS) - set(data)
+        extra = set(data) - set(_KEYS)
+        if missing or extra:
+            raise ValueError(f"{path}: not a demonstrations file (missing {sorted(missing)}, unexpected {sorted(extra)})")
+        meta_arr = data.pop("metadata")
+        if meta_arr.shape != () or meta_arr.dtype.kind != "U":
+            raise ValueError(f"{path}: metadata must be a 0-d unicode (JSON) array, got {meta_arr.dtype} {meta_arr.shape}")
+        try:
+            metadata = json.loads(str(meta_arr))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: metadata is not valid JSON ({exc})") from exc
+        try:
+            return cls(**data, metadata=metadata)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from exc
+
+
+def _validate(arrays: dict[str, np.ndarray], metadata: Any, source: str) -> None:
+    """Check dtypes, shapes, episode boundaries and metadata; raise ``ValueError`` on the first problem."""
+    expected = {
+        "observations": (np.float32, 2),
+        "actions": (np.float32, 2),
+        "rewards": (np.float32, 1),
+        "episode_lengths": (np.int64, 1),
+        "seeds": (np.int64, 1),
+        "successes": (np.bool_, 1),
+    }
+    for key, (dtype, ndim) in expected.items():
+        arr = arrays[key]
+        if not isinstance(arr, np.ndarray) or arr.dtype != dtype or arr.ndim != ndim:
+            got = f"{getattr(arr, 'dtype', type(arr))} ndim {getattr(arr, 'ndim', '?')}"
+            raise ValueError(f"{source}: {key} must be {np.dtype(dtype)} with ndim {ndim}, got {got}")
+    obs, act, rew, lengths = arrays["observations"], arrays["actions"], arrays["rewards"], arrays["episode_lengths"]
+    m = len(lengths)
+    if m == 0:
+        raise ValueError(f"{source}: no episodes")
+    if obs.shape[1] != OBS_DIM or act.shape[1] != ACT_DIM:
+        raise ValueError(f"{source}: observations must be (n, {OBS_DIM}) and actions (n, {ACT_DIM}), got {obs.shape}, {act.shape}")
+    if len(arrays["seeds"]) != m or len(arrays["successes"]) != m:
+        raise ValueError(f"{source}: seeds and successes must have one entry per episode ({m})")
+    if np.any(lengths < 1):
+        raise ValueError(f"{source}: every episode needs at least one action")
+    if int(lengths.sum()) != len(act) or len(rew) != len(act):
+        raise ValueError(f"{source}: episode_lengths sum to {int(lengths.sum())} but there are {len(act)} actions and {len(rew)} rewards")
+    if len(obs) != len(act) + m:
+        raise ValueError(f"{source}: need one more observation than actions per episode: {len(obs)} != {len(act)} + {m}")
+    for key in ("observations", "actions", "rewards"):
+        if not np.all(np.isfinite(arrays[key])):
+            raise ValueError(f"{source}: {key} holds non-finite values")
+    if not isinstance(metadata, dict):
+        raise ValueError(f"{source}: metadata must be a JSON object")
+    if metadata.get("format") != FORMAT or metadata.get("version") != VERSION:
+        raise ValueError(f"{source}: metadata format/version {metadata.get('format')!r}/{metadata.get('version')!r} is not {FORMAT!r}/{VERSION}")
+    if not isinstance(metadata.get("env_config"), dict) or not isinstance(metadata.get("policy"), str):
+        raise ValueError(f"{source}: metadata needs an env_config object and a policy name")
+
+
+def record_demonstrations(
+    env_config: Any, policy: Any = None, n_episodes: int = 20, seed: int = 0, progress: bool = True
+) -> Demonstrations:
+    """Record ``n_episodes`` from ``policy`` (default: the Strömbom heuristic) on seeds ``seed, seed+1, ...``."""
+    from shepherd_phys.env import ShepherdEnv
+    from shepherd_phys.policies import StrombomShepherd
+    from shepherd_phys.rollout import run_episodes
+
+    policy = StrombomShepherd(env_config) if policy is None else policy
+    env = ShepherdEnv(env_config)
+    try:
+        episodes = run_episodes(env, policy, n_episodes, seed, progress=progress, desc=f"demos ({policy.name})")
+    finally:
+        env.close()
+    return Demonstrations.from_episodes(episodes, env_config, policy.name)
+
+
+def append_episode(
+    path: str | os.PathLike[str], episode: Any, env_config: Any, policy_name: str, overwrite: bool = False
+) -> int:
+    """Add ``episode`` to the file at ``path`` (created if absent, or replaced if ``overwrite``).
+
+    Refuses (``ValueError``) an existing file recorded with a different env config or policy.
+    The rewrite is atomic. Returns the number of episodes now in the file.
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        demos = Demonstrations.load(path)
+        if demos.metadata["env_config"] != _config_dict(env_config):
+            raise ValueError(f"{path}: recorded with a different env config; use overwrite or another file")
+        if demos.policy_name != policy_name:
+            raise ValueError(f"{path}: recorded with policy {demos.policy_name!r}, not {policy_name!r}")
+        demos = demos.extend([episode])
+    else:
+        demos = Demonstrations.from_episodes([episode], env_config, policy_name)
+    demos.save(path)
+    return demos.n_episodes
+
+
+def summary(demos: Demonstrations) -> dict[str, float]:
+    """Episodes, samples, success rate, mean steps and reward per action of a demonstration set."""
+    eps = demos.episodes()
+    return {
+        "episodes": demos.n_episodes,
+        "samples": demos.n_samples,
+        "success_rate": float(demos.successes.mean()),
+        "mean_steps": float(np.mean([e.steps for e in eps])),
+        "reward_per_action": float(np.mean([e.reward_per_action for e in eps])),
+    }
+
+
+def cli_demos(args: argparse.Namespace) -> int:
+    """``shepherd-phys demos --episodes 20 --seed 0 --out PATH.npz [--policy strombom] [--preset open]``."""
+    from shepherd_phys.config import make_config
+
+    env_config = make_config(getattr(args, "preset", "open") or "open")
+    spec = getattr(args, "policy", "strombom") or "strombom"
+    if spec == "strombom":
+        policy = None
+    else:
+        from agents.policies import load_policy
+
+        policy = load_policy(spec, env_config)
+    demos = record_demonstrations(
+        env_config, policy, n_episodes=args.episodes, seed=args.seed, progress=not getattr(args, "no_progress", False)
+    )
+    demos.save(args.out)
+    s = summary(demos)
+    print(
+        f"saved {s['episodes']} episodes ({s['samples']} samples) from {demos.policy_name} to {args.out}: "
+        f"success {s['success_rate']:.0%}, mean steps {s['mean_steps']:.1f}, reward/action {s['reward_per_action']:.3f}"
+    )
+    return 0

@@ -1,0 +1,171 @@
+"""Test-time evaluation of a shepherding policy: the columns of the paper's Table III.
+
+Per episode we keep the number of steps, the reward per action (total reward / steps) and
+success; per setup we report mean ± std over episodes of the first two and the success
+rate. The std is the population std (``ddof=0``), so a single episode gives 0, not NaN;
+failed episodes count with the steps they ran (up to ``max_steps``), as in the paper's
+DNN row. Test seeds (default 5000, 5001, ...) are disjoint from the demonstration seeds
+(0, 1, ...) and from the Monte-Carlo seeds that AL-IRL uses.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from shepherd_phys.config import ShepherdConfig
+    from shepherd_phys.policies import Policy
+    from shepherd_phys.rollout import Episode
+
+DEFAULT_TEST_EPISODES = 50
+DEFAULT_TEST_SEED = 5000
+
+
+class EpisodeStats(Protocol):
+    """What the metrics need from an episode (``shepherd_phys.rollout.Episode`` has it)."""
+
+    @property
+    def steps(self) -> int: ...
+
+    @property
+    def reward_per_action(self) -> float: ...
+
+    success: bool
+    seed: int
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """Evaluation of one setup: the episodes themselves (trajectories for Fig. 4) and their metrics."""
+
+    policy: str
+    """Name of the evaluated policy."""
+    episodes: Sequence[EpisodeStats]
+    """The test episodes in seed order (``rollout.Episode``: trajectories are kept for plots)."""
+
+    def __post_init__(self) -> None:
+        if not self.episodes:
+            raise ValueError("EvalResult needs at least one episode")
+
+    @property
+    def seeds(self) -> np.ndarray:
+        return np.array([ep.seed for ep in self.episodes], dtype=np.int64)
+
+    @property
+    def steps(self) -> np.ndarray:
+        return np.array([ep.steps for ep in self.episodes], dtype=np.int64)
+
+    @property
+    def reward_per_action(self) -> np.ndarray:
+        return np.array([ep.reward_per_action for ep in self.episodes], dtype=np.float64)
+
+    @property
+    def successes(self) -> np.ndarray:
+        return np.array([bool(ep.success) for ep in self.episodes], dtype=bool)
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of successful episodes, in [0, 1]."""
+        return float(self.successes.mean())
+
+    def summary(self) -> dict[str, Any]:
+        """The Table III numbers plus the per-episode values, JSON-able."""
+        steps, rpa = self.steps, self.reward_per_action
+        return {
+            "policy": self.policy,
+            "episodes": len(self.episodes),
+            "first_seed": int(self.seeds[0]),
+            "success_rate": self.success_rate,
+            "mean_steps": float(steps.mean()),
+            "std_steps": float(steps.std()),
+            "reward_per_action": float(rpa.mean()),
+            "std_reward_per_action": float(rpa.std()),
+            "per_episode": {
+                "seeds": self.seeds.tolist(),
+                "steps": steps.tolist(),
+                "reward_per_action": rpa.tolist(),
+                "success": self.successes.tolist(),
+            },
+        }
+
+    def table_row(self, label: str | None = None) -> str:
+        """One Markdown row of Table III for this setup."""
+        return format_row(label or self.policy, self.summary())
+
+
+TABLE_HEADER = "| setup | reward per action | steps | success |\n|---|---|---|---|"
+
+
+def format_row(label: str, summary: dict[str, Any]) -> str:
+    """Markdown row ``label | rpa mean ± std | steps mean ± std | success %`` from a summary dict."""
+    return (
+        f"| {label} | {summary['reward_per_action']:.3f} ± {summary['std_reward_per_action']:.3f} "
+        f"| {summary['mean_steps']:.1f} ± {summary['std_steps']:.1f} | {100 * summary['success_rate']:.0f} % |"
+    )
+
+
+def evaluate(
+    policy: Policy,
+    env_config: ShepherdConfig,
+    episodes: int = DEFAULT_TEST_EPISODES,
+    seed: int = DEFAULT_TEST_SEED,
+    progress: bool = True,
+    video: str | Path | None = None,
+) -> EvalResult:
+    """Run ``episodes`` test episodes on seeds ``seed, seed+1, ...`` and collect the metrics.
+
+    With ``video``, the first episode is also rendered to that MP4 file.
+    """
+    from tqdm.auto import tqdm
+
+    from shepherd_phys.env import ShepherdEnv
+    from shepherd_phys.rollout import run_episode
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    env = ShepherdEnv(env_config, render_mode="rgb_array" if video is not None else None)
+    results: list[Episode] = []
+    try:
+        bar = tqdm(range(episodes), desc=f"evaluate {policy.name}", unit="ep",
+                   disable=None if progress else True, leave=False)
+        for i in bar:
+            if i == 0 and video is not None:
+                from shepherd_phys.video import VideoRecorder
+
+                with VideoRecorder(video) as recorder:
+                    results.append(run_episode(env, policy, seed, frame_sink=recorder.add))
+            else:
+                results.append(run_episode(env, policy, seed + i))
+    finally:
+        env.close()
+    return EvalResult(policy=policy.name, episodes=results)
+
+
+def cli_evaluate(args: argparse.Namespace) -> int:
+    """``shepherd-phys evaluate``: print Table III's columns for one policy (or one JSON object)."""
+    from agents.policies import load_policy, policy_env_config
+
+    env_config = policy_env_config(args.policy, preset=getattr(args, "preset", "open"))
+    policy = load_policy(args.policy, env_config)
+    result = evaluate(policy, env_config, episodes=args.episodes, seed=args.seed,
+                      progress=not getattr(args, "no_progress", False),
+                      video=args.video)
+    summary = result.summary()
+    if args.json:
+        json.dump(summary, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(f"{len(result.episodes)} test episodes, seeds {args.seed}..{args.seed + args.episodes - 1}")
+        print(TABLE_HEADER)
+        print(result.table_row(args.policy))
+        if args.video:
+            print(f"video of the first episode: {args.video}")
+    return 0

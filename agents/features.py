@@ -1,0 +1,100 @@
+"""Gaussian RBF feature map over K-means centres (the paper's Section IV.A, Eq. 23).
+
+States are standardised with the demonstrations' mean and standard deviation, clustered
+into K centres by K-means, and mapped to ``phi_k(s) = exp(-||z - c_k||^2 / (2 sigma^2))``
+where ``z`` is the standardised state. One shared width is used:
+
+    sigma = d_max / sqrt(2 K),
+
+``d_max`` being the largest distance between two centres (the usual heuristic for RBF
+networks, Haykin, "Neural Networks", Sec. 5.8): wide enough that neighbouring centres
+overlap, narrow enough that the K features stay distinct.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.distance import pdist
+from sklearn.cluster import KMeans
+
+
+def rbf_sigma(centres: np.ndarray) -> float:
+    """The width heuristic ``d_max / sqrt(2K)`` for ``centres`` of shape (K, d)."""
+    k = len(centres)
+    if k < 2:
+        raise ValueError("the sigma heuristic needs at least two centres")
+    d_max = float(pdist(centres).max())
+    if d_max <= 0.0:
+        raise ValueError("all centres coincide; cannot set an RBF width")
+    return d_max / np.sqrt(2.0 * k)
+
+
+@dataclass(frozen=True)
+class RBFFeatureMap:
+    """phi(s) in [0, 1]^K: Gaussian RBFs on K-means centres of standardised states."""
+
+    mean: np.ndarray
+    """(d,) mean of the states the map was fitted on."""
+    std: np.ndarray
+    """(d,) standard deviation of those states (floored to avoid division by zero)."""
+    centres: np.ndarray
+    """(K, d) K-means centres, in standardised coordinates."""
+    sigma: float
+    """Shared RBF width, in standardised coordinates."""
+
+    @property
+    def k(self) -> int:
+        """Number of features."""
+        return len(self.centres)
+
+    @classmethod
+    def fit(cls, states: np.ndarray, k: int = 100, seed: int = 0, n_init: int = 3) -> RBFFeatureMap:
+        """Fit on ``states`` (n, d): standardise, run seeded K-means with ``k`` centres."""
+        states = np.asarray(states, dtype=np.float64)
+        if states.ndim != 2 or len(states) < k:
+            raise ValueError(f"need a (n, d) array with n >= k={k}, got shape {states.shape}")
+        mean = states.mean(axis=0)
+        std = np.maximum(states.std(axis=0), 1e-8)
+        z = (states - mean) / std
+        km = KMeans(n_clusters=k, n_init=n_init, random_state=seed).fit(z)
+        centres = km.cluster_centers_.astype(np.float64)
+        return cls(mean=mean, std=std, centres=centres, sigma=rbf_sigma(centres))
+
+    def __call__(self, states: np.ndarray) -> np.ndarray:
+        """Map (B, d) or (d,) states to (B, K) or (K,) features, same float dtype (float32 default)."""
+        states = np.asarray(states)
+        dtype = states.dtype if states.dtype in (np.float32, np.float64) else np.float32
+        single = states.ndim == 1
+        z = (np.atleast_2d(states).astype(np.float64) - self.mean) / self.std
+        sq = (z * z).sum(1, keepdims=True) - 2.0 * z @ self.centres.T + (self.centres**2).sum(1)
+        phi = np.exp(-np.maximum(sq, 0.0) / (2.0 * self.sigma**2)).astype(dtype)
+        return phi[0] if single else phi
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Plain arrays for ``features.npz`` (no pickling needed)."""
+        return {
+            "mean": self.mean,
+            "std": self.std,
+            "centres": self.centres,
+            "sigma": np.array(self.sigma, dtype=np.float64),
+        }
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> RBFFeatureMap:
+        """Rebuild from :meth:`to_arrays` output, validating shapes."""
+        missing = {"mean", "std", "centres", "sigma"} - set(arrays)
+        if missing:
+            raise ValueError(f"feature map arrays missing {sorted(missing)}")
+        mean = np.asarray(arrays["mean"], dtype=np.float64)
+        std = np.asarray(arrays["std"], dtype=np.float64)
+        centres = np.asarray(arrays["centres"], dtype=np.float64)
+        sigma = float(np.asarray(arrays["sigma"]))
+        if centres.ndim != 2 or mean.shape != (centres.shape[1],) or std.shape != mean.shape:
+            raise ValueError(
+                f"inconsistent feature map shapes: mean {mean.shape}, std {std.shape}, centres {centres.shape}"
+            )
+        if not (sigma > 0.0 and np.all(std > 0.0)):
+            raise ValueError("feature map sigma and std must be positive")
+        return cls(mean=mean, std=std, centres=centres, sigma=sigma)

@@ -1,0 +1,77 @@
+"""Policy specs for the CLI: ``strombom``, ``random``, ``bc:DIR``, ``ddpg:DIR``, ``al-irl:DIR``.
+
+A checkpoint spec names the kind it expects, so ``bc:DIR`` on a DDPG checkpoint is refused
+instead of silently evaluating the wrong model.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from shepherd_phys.config import ShepherdConfig
+    from shepherd_phys.policies import Policy
+
+BUILTIN_POLICIES = ("strombom", "random")
+CHECKPOINT_KINDS = ("bc", "ddpg", "al-irl")
+SPEC_HELP = "strombom | random | bc:DIR | ddpg:DIR | al-irl:DIR"
+
+
+def parse_spec(spec: str) -> tuple[str, Path | None]:
+    """Split a spec into (kind, checkpoint directory or None); ValueError for a malformed spec."""
+    if spec in BUILTIN_POLICIES:
+        return spec, None
+    kind, sep, directory = spec.partition(":")
+    if not sep or kind not in CHECKPOINT_KINDS or not directory:
+        raise ValueError(f"bad policy spec {spec!r}: expected {SPEC_HELP}")
+    return kind, Path(directory)
+
+
+def load_policy(spec: str, env_config: ShepherdConfig) -> Policy:
+    """Build the policy a spec names; checkpoints must exist and be of the spec's kind."""
+    kind, directory = parse_spec(spec)
+    if kind == "strombom":
+        from shepherd_phys.policies import StrombomShepherd
+
+        return StrombomShepherd(env_config)
+    if kind == "random":
+        from shepherd_phys.policies import RandomPolicy
+
+        return RandomPolicy()
+    assert directory is not None
+    return _checkpoint_policy(kind, directory)
+
+
+def _checkpoint_policy(kind: str, directory: Path) -> Policy:
+    """The actor stored in a checkpoint directory, as a deterministic policy."""
+    from agents.checkpoint import load_checkpoint
+    from agents.networks import Actor, ActorPolicy
+
+    if not directory.is_dir():
+        raise ValueError(f"{directory}: no such checkpoint directory")
+    checkpoint = load_checkpoint(directory, expected_kind=kind)
+    if "actor" not in checkpoint.tensors:
+        raise ValueError(f"{directory}: {kind} checkpoint has no actor.pt")
+    network = checkpoint.meta["network"]
+    actor = Actor(network["obs_dim"], network["act_dim"], tuple(network["hidden"]), network["obs_scale"])
+    try:
+        actor.load_state_dict(checkpoint.tensors["actor"])
+    except RuntimeError as exc:
+        raise ValueError(f"{directory}/actor.pt does not match the network in checkpoint.json: {exc}") from exc
+    actor.eval()
+    return ActorPolicy(actor, name=kind)
+
+
+def policy_env_config(spec: str, preset: str = "open") -> ShepherdConfig:
+    """The world to evaluate a spec in: a checkpoint's own env config, else ``make_config(preset)``."""
+    from shepherd_phys.config import ShepherdConfig, make_config
+
+    kind, directory = parse_spec(spec)
+    if directory is None:
+        return make_config(preset)
+    from agents.checkpoint import load_checkpoint
+
+    if not directory.is_dir():
+        raise ValueError(f"{directory}: no such checkpoint directory")
+    return ShepherdConfig.from_dict(load_checkpoint(directory, expected_kind=kind).meta["env_config"])

@@ -1,0 +1,229 @@
+"""``ShepherdPhys-v0``: guide a Strömbom flock to a target with a physical sheepdog."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from shepherd_phys.config import ShepherdConfig, make_config, start_grid
+from shepherd_phys.strombom import Neighbours, sheep_headings
+from shepherd_phys.world import World
+
+PROGRESS_REWARD = 0.1
+SUCCESS_REWARD = 10.0
+
+
+def sample_start(cfg: ShepherdConfig, rng: np.random.Generator) -> np.ndarray:
+    """Random non-overlapping start positions (N + 1, 2) in the start area, the dog last.
+
+    Each body is placed uniformly inside its own randomly chosen grid cell (see
+    ``config.start_grid``), so no two bodies overlap whatever the flock size.
+    """
+    n_bodies = cfg.sheep.n_sheep + 1
+    xmin, ymin, xmax, ymax = cfg.start_area
+    nx, ny, clearance = start_grid(cfg)
+    cw, ch = (xmax - xmin) / nx, (ymax - ymin) / ny
+    cells = rng.choice(nx * ny, size=n_bodies, replace=False)
+    corner = np.stack((xmin + (cells % nx) * cw, ymin + (cells // nx) * ch), axis=1)
+    room = np.array((cw, ch)) - 2.0 * clearance
+    return corner + clearance + rng.random((n_bodies, 2)) * room
+
+
+def observation(sheep: np.ndarray, dog: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Table II of the paper: [dog - GCM, dog - furthest sheep, GCM - target], float32 (6,).
+
+    The furthest sheep is the one furthest from the GCM.
+    """
+    gcm = sheep.mean(axis=0)
+    off = sheep - gcm
+    far = sheep[int(np.argmax(np.einsum("ij,ij->i", off, off)))]
+    return np.concatenate((dog - gcm, dog - far, gcm - target)).astype(np.float32)
+
+
+def progress_reward(distance: float, previous: float, success_radius: float) -> float:
+    """Algorithm 2: +0.1 if the GCM got closer to the target, else -0.1; +10 within R_TS."""
+    reward = PROGRESS_REWARD if distance < previous else -PROGRESS_REWARD
+    return reward + SUCCESS_REWARD if distance < success_radius else reward
+
+
+class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A sheepdog herds a Strömbom flock to a target in a walled pymunk paddock.
+
+    ## Description
+    N sheep and one dog are dynamic circle bodies in a square paddock of side L = 150
+    bounded by static walls (plus optional obstacles, e.g. ``preset="gate"``). Each step the
+    sheep follow Strömbom et al. (2014): inertia, attraction to their neighbours' centre of
+    mass, repulsion from close sheep and from the dog within r_s, noise, grazing when the
+    dog is far. Those rules, and the agent's action for the dog, give desired velocities,
+    applied as impulses; pymunk then resolves contacts between bodies and with walls.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``: the dog's velocity as a fraction of its top speed
+    delta_s = 1.5 units per step. A vector longer than 1 is scaled to norm 1; a non-finite
+    action or one of the wrong shape is refused with ``ValueError``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (6,), float32)``, paddock units (Table II of the paper):
+    dog - GCM, dog - furthest sheep (furthest from the GCM), GCM - target.
+
+    ## Rewards
+    Algorithm 2 of the paper: +0.1 when the GCM got closer to the target this step, -0.1
+    otherwise, plus 10 when the GCM is within R_TS = 10 of the target.
+
+    ## Starting State
+    Sheep and dog at random non-overlapping positions in ``config.start_area``
+    ([100, 140]^2 by default, larger for large flocks); target at (10, 10).
+
+    ## Episode End
+    Terminated on success (GCM within R_TS of the target); truncated after
+    ``max_steps`` (1000) steps.
+
+    ## Arguments
+    ``config`` (a ``ShepherdConfig``), ``render_mode`` (``"rgb_array"`` or None),
+    ``preset`` (``"open"`` or ``"gate"``) and any leaf field of the config by name, e.g.
+    ``gymnasium.make("ShepherdPhys-v0", n_sheep=100, max_steps=2000, contacts=False)``.
+
+    ``info`` holds ``success``, ``gcm_distance``, ``steps`` and ``contacts`` (pairs of
+    sheep-sheep, sheep-dog, sheep-wall, dog-wall bodies that touched during the step).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        config: ShepherdConfig | None = None,
+        render_mode: str | None = None,
+        preset: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        if config is None:
+            config = make_config(preset or "open", **overrides)
+        elif preset is not None:
+            raise ValueError("give either a config or a preset, not both")
+        elif overrides:
+            config = config.replace(**overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.config = config
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (6,), np.float32)
+        self.target = np.asarray(config.task.target, dtype=np.float64)
+        self.target.flags.writeable = False
+        self._n = config.sheep.n_sheep
+        self._world = World(config)
+        self._neighbours = Neighbours(config)
+        self._renderer: Any = None
+        self._pos = np.zeros((self._n + 1, 2))
+        self._heading = np.zeros((self._n, 2))
+        self._distance = 0.0
+        self.step_count = 0
+        self.last_reward = 0.0
+        self.episode_return = 0.0
+        self.success = False
+        self.dog_trail: list[np.ndarray] = []
+        self.gcm_trail: list[np.ndarray] = []
+
+    # -- state views ------------------------------------------------------------------------
+    @property
+    def sheep_positions(self) -> np.ndarray:
+        """Sheep positions (N, 2), a read-only view."""
+        view = self._pos[: self._n]
+        view.flags.writeable = False
+        return view
+
+    @property
+    def dog_position(self) -> np.ndarray:
+        """Dog position (2,), a read-only view."""
+        view = self._pos[self._n]
+        view.flags.writeable = False
+        return view
+
+    @property
+    def gcm(self) -> np.ndarray:
+        """The sheep's global centre of mass (2,)."""
+        return self._pos[: self._n].mean(axis=0)
+
+    @property
+    def world(self) -> World:
+        """The pymunk world (space, bodies), for users who study contacts."""
+        return self._world
+
+    # -- gymnasium API ------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        rng = self.np_random
+        self._pos = sample_start(self.config, rng)
+        self._world.place(self._pos)
+        angle = 2.0 * np.pi * rng.random(self._n)
+        self._heading = np.stack((np.cos(angle), np.sin(angle)), axis=1)
+        self.step_count = 0
+        self.last_reward = 0.0
+        self.episode_return = 0.0
+        self.success = False
+        gcm = self.gcm
+        self._distance = float(np.hypot(*(gcm - self.target)))
+        self.dog_trail = [self._pos[self._n].copy()]
+        self.gcm_trail = [gcm]
+        return self._observation(), self._info(self._world.contacts)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        dog_velocity = self._dog_velocity(action)
+        sheep = self._pos[: self._n]
+        heading, moving = sheep_headings(
+            sheep, self._heading, self._pos[self._n], self.config, self._neighbours, self.np_random
+        )
+        self._heading[moving] = heading[moving]
+        velocities = np.empty_like(self._pos)
+        velocities[: self._n] = heading * (moving[:, None] * self.config.sheep.speed)
+        velocities[self._n] = dog_velocity
+        contacts = self._world.step(velocities)
+        self._pos = self._world.positions()
+        self.step_count += 1
+        gcm = self.gcm
+        distance = float(np.hypot(*(gcm - self.target)))
+        reward = progress_reward(distance, self._distance, self.config.task.success_radius)
+        self._distance = distance
+        self.success = distance < self.config.task.success_radius
+        truncated = not self.success and self.step_count >= self.config.task.max_steps
+        self.last_reward = reward
+        self.episode_return += reward
+        self.dog_trail.append(self._pos[self._n].copy())
+        self.gcm_trail.append(gcm)
+        return self._observation(), reward, self.success, truncated, self._info(contacts)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; use render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            from shepherd_phys.render import Renderer
+
+            self._renderer = Renderer(self.config)
+        return self._renderer.draw(self)
+
+    # -- helpers ------------------------------------------------------------------------------
+    def _dog_velocity(self, action: np.ndarray) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got {a.shape}")
+        norm = float(np.hypot(a[0], a[1]))
+        if not np.isfinite(norm):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        if norm > 1.0:
+            a = a / norm
+        return a * self.config.dog.speed
+
+    def _observation(self) -> np.ndarray:
+        return observation(self._pos[: self._n], self._pos[self._n], self.target)
+
+    def _info(self, contacts: dict[str, int]) -> dict[str, Any]:
+        return {
+            "success": self.success,
+            "gcm_distance": self._distance,
+            "steps": self.step_count,
+            "contacts": dict(contacts),
+        }

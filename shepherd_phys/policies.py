@@ -1,0 +1,66 @@
+"""Policies that drive the dog: the Strömbom heuristic shepherd and a random baseline.
+
+A policy maps the observation (and, for privileged heuristics, the unwrapped env's full
+state) to an action. Learned policies (``agents``) follow the same protocol.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+from shepherd_phys.config import ShepherdConfig
+from shepherd_phys.strombom import shepherd_heading
+
+if TYPE_CHECKING:
+    from shepherd_phys.env import ShepherdEnv
+
+
+class Policy(Protocol):
+    """What drives the dog."""
+
+    name: str
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode; stochastic policies reseed their own generator."""
+
+    def act(self, obs: np.ndarray, env: ShepherdEnv) -> np.ndarray:
+        """The action (2,) for ``obs``; ``env`` is the unwrapped env (heuristics read its state)."""
+
+
+class StrombomShepherd:
+    """Strömbom et al. (2014)'s heuristic dog: collect the furthest sheep, or drive the
+    collected flock from r_a sqrt(N) behind its centre; stall within 3 r_a of a sheep.
+
+    Moves at full speed (action of norm 1) towards its goal point, with e-weighted noise
+    drawn from its own generator, seeded by ``reset(seed)``.
+    """
+
+    name = "strombom"
+
+    def __init__(self, config: ShepherdConfig) -> None:
+        self.config = config
+        self._rng = np.random.default_rng()
+
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray, env: ShepherdEnv) -> np.ndarray:
+        heading = shepherd_heading(env.sheep_positions, env.dog_position, env.target, self.config, self._rng)
+        return heading.astype(np.float32)
+
+
+class RandomPolicy:
+    """Uniform random actions in [-1, 1]^2 from its own seeded generator."""
+
+    name = "random"
+
+    def __init__(self) -> None:
+        self._rng = np.random.default_rng()
+
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray, env: ShepherdEnv) -> np.ndarray:
+        return self._rng.uniform(-1.0, 1.0, 2).astype(np.float32)

@@ -1,0 +1,135 @@
+"""Running episodes and keeping what happened in them.
+
+One implementation serves the CLI's ``simulate``, demonstration recording, evaluation and
+teleoperation, so every episode everywhere is recorded the same way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.policies import Policy
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode: T actions and T + 1 observations (the one after reset included)."""
+
+    observations: np.ndarray
+    """(T + 1, 6) float32."""
+    actions: np.ndarray
+    """(T, 2) float32, as given to the env (before norm scaling)."""
+    rewards: np.ndarray
+    """(T,) float32."""
+    seed: int
+    success: bool
+    terminated: bool
+    truncated: bool
+    dog_positions: np.ndarray
+    """(T + 1, 2) float64."""
+    gcm_positions: np.ndarray
+    """(T + 1, 2) float64."""
+
+    def __post_init__(self) -> None:
+        t = len(self.actions)
+        if self.observations.shape != (t + 1, 6) or self.rewards.shape != (t,):
+            raise ValueError(
+                f"episode needs T + 1 observations and T rewards for T actions; got "
+                f"{self.observations.shape}, {self.actions.shape}, {self.rewards.shape}"
+            )
+
+    @property
+    def steps(self) -> int:
+        return len(self.actions)
+
+    @property
+    def total_reward(self) -> float:
+        return float(self.rewards.sum(dtype=np.float64))
+
+    @property
+    def reward_per_action(self) -> float:
+        """The paper's metric: total reward / number of steps."""
+        return self.total_reward / max(self.steps, 1)
+
+
+class EpisodeRecorder:
+    """Collects an episode step by step, for loops that drive the env themselves."""
+
+    def __init__(self, env: ShepherdEnv, seed: int, first_obs: np.ndarray) -> None:
+        self._env = env
+        self._seed = seed
+        self._obs = [np.asarray(first_obs, dtype=np.float32)]
+        self._actions: list[np.ndarray] = []
+        self._rewards: list[float] = []
+        self._dog = [env.dog_position.copy()]
+        self._gcm = [env.gcm]
+        self._terminated = self._truncated = False
+
+    def add(self, action: np.ndarray, obs: np.ndarray, reward: float, terminated: bool, truncated: bool) -> None:
+        self._actions.append(np.asarray(action, dtype=np.float32))
+        self._obs.append(np.asarray(obs, dtype=np.float32))
+        self._rewards.append(float(reward))
+        self._dog.append(self._env.dog_position.copy())
+        self._gcm.append(self._env.gcm)
+        self._terminated, self._truncated = bool(terminated), bool(truncated)
+
+    def finish(self) -> Episode:
+        return Episode(
+            observations=np.stack(self._obs),
+            actions=np.stack(self._actions) if self._actions else np.zeros((0, 2), np.float32),
+            rewards=np.asarray(self._rewards, dtype=np.float32),
+            seed=self._seed,
+            success=self._terminated,
+            terminated=self._terminated,
+            truncated=self._truncated,
+            dog_positions=np.stack(self._dog),
+            gcm_positions=np.stack(self._gcm),
+        )
+
+
+def run_episode(
+    env: ShepherdEnv,
+    policy: Policy,
+    seed: int,
+    frame_sink: Callable[[np.ndarray], None] | None = None,
+) -> Episode:
+    """Run one episode of ``policy`` from ``env.reset(seed=seed)``; frames go to ``frame_sink``."""
+    obs, _ = env.reset(seed=seed)
+    policy.reset(seed)
+    recorder = EpisodeRecorder(env, seed, obs)
+    if frame_sink is not None:
+        frame_sink(env.render())
+    done = False
+    while not done:
+        action = policy.act(obs, env)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        recorder.add(action, obs, reward, terminated, truncated)
+        if frame_sink is not None:
+            frame_sink(env.render())
+        done = terminated or truncated
+    return recorder.finish()
+
+
+def run_episodes(
+    env: ShepherdEnv,
+    policy: Policy,
+    n: int,
+    seed: int,
+    progress: bool = True,
+    desc: str = "episodes",
+) -> list[Episode]:
+    """Run ``n`` episodes with seeds ``seed, seed + 1, ...``, with a progress bar."""
+    if n < 1:
+        raise ValueError(f"number of episodes must be >= 1, got {n}")
+    episodes = []
+    with tqdm(total=n, desc=desc, disable=not progress, leave=False) as bar:
+        for k in range(n):
+            episodes.append(run_episode(env, policy, seed + k))
+            bar.set_postfix(success=f"{np.mean([e.success for e in episodes]):.0%}")
+            bar.update()
+    return episodes

@@ -1,0 +1,76 @@
+"""``shepherd-phys simulate``: run a built-in policy for some episodes and summarise them."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from shepherd_phys.config import ShepherdConfig, make_config
+from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.policies import Policy, RandomPolicy, StrombomShepherd
+from shepherd_phys.rollout import Episode, run_episode, run_episodes
+
+
+def builtin_policy(name: str, config: ShepherdConfig) -> Policy:
+    """The policies that need no checkpoint: ``strombom`` and ``random``."""
+    if name == "strombom":
+        return StrombomShepherd(config)
+    if name == "random":
+        return RandomPolicy()
+    raise ValueError(f"unknown policy {name!r}; simulate knows 'strombom' and 'random'")
+
+
+def env_config_from_args(args: argparse.Namespace) -> ShepherdConfig:
+    """The env config the common ``--sheep/--preset/--max-steps`` flags ask for."""
+    overrides = {"n_sheep": args.sheep}
+    if args.max_steps is not None:
+        overrides["max_steps"] = args.max_steps
+    return make_config(args.preset, **overrides)
+
+
+def summarise(episodes: list[Episode]) -> dict[str, float | int]:
+    """Table III's columns over ``episodes``: success rate, steps and reward per action (mean, std)."""
+    steps = np.array([e.steps for e in episodes], dtype=np.float64)
+    rpa = np.array([e.reward_per_action for e in episodes])
+    return {
+        "episodes": len(episodes),
+        "success_rate": float(np.mean([e.success for e in episodes])),
+        "mean_steps": float(steps.mean()),
+        "std_steps": float(steps.std()),
+        "reward_per_action": float(rpa.mean()),
+        "std_reward_per_action": float(rpa.std()),
+    }
+
+
+def format_summary(summary: dict[str, float | int], label: str) -> str:
+    return (
+        f"{label}: {summary['episodes']} episodes, success {summary['success_rate']:.0%}, "
+        f"steps {summary['mean_steps']:.1f} ± {summary['std_steps']:.1f}, "
+        f"reward/action {summary['reward_per_action']:.3f} ± {summary['std_reward_per_action']:.3f}"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    config = env_config_from_args(args)
+    policy = builtin_policy(args.policy, config)
+    env = ShepherdEnv(config, render_mode="rgb_array" if args.video else None)
+    episodes = []
+    if args.video:
+        from shepherd_phys.video import VideoRecorder
+
+        with VideoRecorder(args.video, fps=env.metadata["render_fps"]) as video:
+            episodes.append(run_episode(env, policy, args.seed, frame_sink=video.add))
+        print(f"video: {args.video}", file=sys.stderr)
+    if args.episodes > len(episodes):
+        episodes += run_episodes(
+            env, policy, args.episodes - len(episodes), args.seed + len(episodes), progress=True, desc=args.policy
+        )
+    summary = summarise(episodes)
+    if args.json:
+        print(json.dumps({"policy": args.policy, "n_sheep": args.sheep, **summary}))
+    else:
+        print(format_summary(summary, args.policy))
+    return 0

@@ -1,0 +1,82 @@
+"""RBF feature map, sigma heuristic, feature expectations and the projection step."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from agents.feature_expectations import discounted_feature_sum, feature_expectations
+from agents.features import RBFFeatureMap, rbf_sigma
+from agents.projection import projection_init, projection_step
+
+
+def _states(n: int = 400, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return (rng.normal(size=(n, 6)) * [20, 20, 5, 5, 50, 50] + 30).astype(np.float32)
+
+
+def test_sigma_heuristic_hand_computed() -> None:
+    centres = np.array([[0.0, 0.0], [3.0, 4.0], [1.0, 0.0], [0.0, 1.0]])
+    assert rbf_sigma(centres) == pytest.approx(5.0 / np.sqrt(8.0))
+
+
+def test_rbf_values_shapes_and_dtype() -> None:
+    fmap = RBFFeatureMap.fit(_states(), k=20, seed=0, n_init=1)
+    assert fmap.k == 20 and fmap.centres.shape == (20, 6)
+    assert fmap.sigma == pytest.approx(rbf_sigma(fmap.centres))
+    s = _states(7, seed=1)
+    phi = fmap(s)
+    assert phi.shape == (7, 20) and phi.dtype == np.float32
+    assert np.all((phi >= 0) & (phi <= 1))
+    assert fmap(s.astype(np.float64)).dtype == np.float64
+    assert fmap(s[0]).shape == (20,)
+    # exact formula on one state
+    z = (s[0].astype(np.float64) - fmap.mean) / fmap.std
+    expected = np.exp(-((z - fmap.centres) ** 2).sum(1) / (2 * fmap.sigma**2))
+    np.testing.assert_allclose(fmap(s[0].astype(np.float64)), expected, rtol=1e-10)
+    # a centre maps to 1 on its own feature
+    centre_state = fmap.centres[3] * fmap.std + fmap.mean
+    assert fmap(centre_state)[3] == pytest.approx(1.0)
+
+
+def test_rbf_fit_is_seeded_and_round_trips() -> None:
+    a = RBFFeatureMap.fit(_states(), k=10, seed=3, n_init=1)
+    b = RBFFeatureMap.fit(_states(), k=10, seed=3, n_init=1)
+    np.testing.assert_array_equal(a.centres, b.centres)
+    c = RBFFeatureMap.from_arrays(a.to_arrays())
+    np.testing.assert_array_equal(c(_states(5)), a(_states(5)))
+    bad = a.to_arrays()
+    bad["mean"] = bad["mean"][:3]
+    with pytest.raises(ValueError):
+        RBFFeatureMap.from_arrays(bad)
+
+
+def test_feature_expectations_hand_computed() -> None:
+    fmap = lambda s: np.asarray(s, dtype=np.float64)[:, :2]  # noqa: E731 - identity "features"
+    obs = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    g = 0.5
+    plain = np.array([1 + 0.25, 0.5 + 0.25])
+    np.testing.assert_allclose(discounted_feature_sum(fmap, obs, g, terminated=False), plain)
+    # absorbing goal: s_T repeats forever, tail = g^3 / (1 - g) * s_T = 0.25 * [1, 1]
+    np.testing.assert_allclose(discounted_feature_sum(fmap, obs, g, terminated=True), plain + 0.25)
+    np.testing.assert_allclose(discounted_feature_sum(fmap, obs, g, terminated=True, absorbing=False), plain)
+    eps = [SimpleNamespace(observations=obs, terminated=False), SimpleNamespace(observations=obs[:1], terminated=False)]
+    np.testing.assert_allclose(feature_expectations(fmap, eps, g), (plain + [1.0, 0.0]) / 2)
+
+
+def test_projection_step_hand_computed() -> None:
+    mu_e = np.array([2.0, 2.0])
+    mu_bar, theta, t = projection_init(mu_e, np.array([0.0, 0.0]))
+    np.testing.assert_array_equal(theta, [2.0, 2.0])
+    assert t == pytest.approx(np.sqrt(8.0))
+    # a = [4, 0], b = [2, 2]: a.b / a.a = 8 / 16 -> mu_bar = [2, 0]
+    mu_bar, theta, t = projection_step(mu_e, mu_bar, np.array([4.0, 0.0]))
+    np.testing.assert_allclose(mu_bar, [2.0, 0.0])
+    np.testing.assert_allclose(theta, [0.0, 2.0])
+    assert t == pytest.approx(2.0)
+    # a policy equal to mu_bar adds nothing
+    same, _, t2 = projection_step(mu_e, mu_bar, mu_bar)
+    np.testing.assert_array_equal(same, mu_bar)
+    assert t2 == pytest.approx(2.0)
