@@ -69,7 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=5000)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--video", default=None, help="record the first episode to this MP4 file")
-    _add_env_args(p)
+    p.add_argument("--sheep", type=int, default=None, help="number of sheep N (default: the checkpoint's, else 10)")
+    p.add_argument("--preset", default=None, help="world preset open | gate (default: the checkpoint's, else open)")
+    p.add_argument("--max-steps", type=int, default=None, help="episode step limit (default: the checkpoint's, else 1000)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(handler="agents.evaluation:cli_evaluate")
 
     p = sub.add_parser("reproduce", help="the whole paper end to end, with report.md")

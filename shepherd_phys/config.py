@@ -150,17 +150,21 @@ class ShepherdConfig:
 
     # -- construction ---------------------------------------------------------------------
     def replace(self, **overrides: Any) -> ShepherdConfig:
-        """A copy with leaf fields replaced by name (``n_sheep=100``, ``contacts=False``...)."""
+        """A copy with leaf fields replaced by name: ``n_sheep=100``, ``contacts=False``, or
+        ``group_field`` for names several groups share (``dog_speed=2.0``, ``sheep_e=0.0``)."""
         groups: dict[str, dict[str, Any]] = {}
         top: dict[str, Any] = {}
         for key, value in overrides.items():
-            group = _LEAF_OWNER.get(key)
-            if group is None:
-                if key in _TOP_FIELDS:
-                    top[key] = value
-                    continue
+            if key in _TOP_FIELDS:
+                top[key] = value
+                continue
+            if key not in _LEAF_OWNER:
+                shared = sorted(k for k, (_, name) in _LEAF_OWNER.items() if name == key and k != key)
+                if shared:
+                    raise ValueError(f"ambiguous config field {key!r}: say {' or '.join(shared)}")
                 raise ValueError(f"unknown config field {key!r}; known: {sorted(_LEAF_OWNER)}")
-            groups.setdefault(group, {})[key] = _coerce(key, value)
+            group, name = _LEAF_OWNER[key]
+            groups.setdefault(group, {})[name] = _coerce(name, value)
         parts = {g: dataclasses.replace(getattr(self, g), **kw) for g, kw in groups.items()}
         return dataclasses.replace(self, **parts, **top)
 
@@ -197,12 +201,21 @@ class ShepherdConfig:
             raise ValueError(f"invalid config dict: {exc}") from exc
 
 
-_LEAF_OWNER: dict[str, str] = {
-    f.name: group.name
-    for group in dataclasses.fields(ShepherdConfig)
-    if group.name != "preset"
-    for f in dataclasses.fields(group.type if isinstance(group.type, type) else globals()[group.type])
-}
+def _leaf_owners() -> dict[str, tuple[str, str]]:
+    """Override name -> (group, field). Every leaf is reachable as ``group_field``
+    (``dog_speed``, ``sheep_radius``); names unique across groups also bare (``n_sheep``)."""
+    groups = {"sheep": SheepParams, "dog": DogParams, "physics": PhysicsParams, "task": TaskParams}
+    owners: dict[str, tuple[str, str]] = {}
+    bare: dict[str, list[str]] = {}
+    for group, cls in groups.items():
+        for f in dataclasses.fields(cls):
+            owners[f"{group}_{f.name}"] = (group, f.name)
+            bare.setdefault(f.name, []).append(group)
+    owners.update({name: (gs[0], name) for name, gs in bare.items() if len(gs) == 1})
+    return owners
+
+
+_LEAF_OWNER = _leaf_owners()
 _TOP_FIELDS = {"preset"}
 
 

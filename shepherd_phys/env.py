@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -9,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from shepherd_phys.config import ShepherdConfig, make_config, start_grid
-from shepherd_phys.strombom import Neighbours, sheep_headings
+from shepherd_phys.strombom import Neighbours, as_complex, as_xy, furthest_from_centre, sheep_headings
 from shepherd_phys.world import World
 
 PROGRESS_REWARD = 0.1
@@ -32,15 +33,13 @@ def sample_start(cfg: ShepherdConfig, rng: np.random.Generator) -> np.ndarray:
     return corner + clearance + rng.random((n_bodies, 2)) * room
 
 
-def observation(sheep: np.ndarray, dog: np.ndarray, target: np.ndarray) -> np.ndarray:
+def observation(sheep: np.ndarray, dog: complex, target: complex) -> np.ndarray:
     """Table II of the paper: [dog - GCM, dog - furthest sheep, GCM - target], float32 (6,).
 
-    The furthest sheep is the one furthest from the GCM.
+    ``sheep`` are complex positions (N,); the furthest sheep is the one furthest from the GCM.
     """
-    gcm = sheep.mean(axis=0)
-    off = sheep - gcm
-    far = sheep[int(np.argmax(np.einsum("ij,ij->i", off, off)))]
-    return np.concatenate((dog - gcm, dog - far, gcm - target)).astype(np.float32)
+    gcm, far, _ = furthest_from_centre(sheep)
+    return as_xy(np.array((dog - gcm, dog - sheep[far], gcm - target))).astype(np.float32).ravel()
 
 
 def progress_reward(distance: float, previous: float, success_radius: float) -> float:
@@ -66,7 +65,7 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
     action or one of the wrong shape is refused with ``ValueError``.
 
     ## Observation Space
-    ``Box(-inf, inf, (6,), float32)``, paddock units (Table II of the paper):
+    ``Box(-L, L, (6,), float32)``, paddock units (Table II of the paper):
     dog - GCM, dog - furthest sheep (furthest from the GCM), GCM - target.
 
     ## Rewards
@@ -110,15 +109,18 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
         self.config = config
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (6,), np.float32)
+        size = config.task.paddock_size  # bodies never leave the paddock: differences are within +-L
+        self.observation_space = spaces.Box(-size, size, (6,), np.float32)
         self.target = np.asarray(config.task.target, dtype=np.float64)
         self.target.flags.writeable = False
+        self._target_z = complex(*config.task.target)
         self._n = config.sheep.n_sheep
         self._world = World(config)
         self._neighbours = Neighbours(config)
         self._renderer: Any = None
         self._pos = np.zeros((self._n + 1, 2))
-        self._heading = np.zeros((self._n, 2))
+        self._z = as_complex(self._pos)  # the same memory as _pos, as complex numbers
+        self._heading = np.zeros(self._n, dtype=np.complex128)
         self._distance = 0.0
         self.step_count = 0
         self.last_reward = 0.0
@@ -145,7 +147,7 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def gcm(self) -> np.ndarray:
         """The sheep's global centre of mass (2,)."""
-        return self._pos[: self._n].mean(axis=0)
+        return self._pos[: self._n].sum(axis=0) / self._n
 
     @property
     def world(self) -> World:
@@ -156,10 +158,9 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         rng = self.np_random
-        self._pos = sample_start(self.config, rng)
+        self._set_positions(sample_start(self.config, rng))
         self._world.place(self._pos)
-        angle = 2.0 * np.pi * rng.random(self._n)
-        self._heading = np.stack((np.cos(angle), np.sin(angle)), axis=1)
+        self._heading = np.exp(2j * np.pi * rng.random(self._n))
         self.step_count = 0
         self.last_reward = 0.0
         self.episode_return = 0.0
@@ -172,19 +173,19 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         dog_velocity = self._dog_velocity(action)
-        sheep = self._pos[: self._n]
+        n = self._n
         heading, moving = sheep_headings(
-            sheep, self._heading, self._pos[self._n], self.config, self._neighbours, self.np_random
+            self._z[:n], self._heading, self._z[n], self.config, self._neighbours, self.np_random
         )
-        self._heading[moving] = heading[moving]
-        velocities = np.empty_like(self._pos)
-        velocities[: self._n] = heading * (moving[:, None] * self.config.sheep.speed)
-        velocities[self._n] = dog_velocity
-        contacts = self._world.step(velocities)
-        self._pos = self._world.positions()
+        self._heading = np.where(moving, heading, self._heading)
+        velocities = np.empty(n + 1, dtype=np.complex128)
+        velocities[:n] = heading * (moving * self.config.sheep.speed)
+        velocities[n] = dog_velocity
+        contacts = self._world.step(as_xy(velocities))
+        self._set_positions(self._world.positions())
         self.step_count += 1
         gcm = self.gcm
-        distance = float(np.hypot(*(gcm - self.target)))
+        distance = float(np.hypot(gcm[0] - self.target[0], gcm[1] - self.target[1]))
         reward = progress_reward(distance, self._distance, self.config.task.success_radius)
         self._distance = distance
         self.success = distance < self.config.task.success_radius
@@ -206,19 +207,23 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._renderer.draw(self)
 
     # -- helpers ------------------------------------------------------------------------------
-    def _dog_velocity(self, action: np.ndarray) -> np.ndarray:
+    def _set_positions(self, positions: np.ndarray) -> None:
+        self._pos = positions
+        self._z = as_complex(positions)
+
+    def _dog_velocity(self, action: np.ndarray) -> complex:
+        """The action as the dog's velocity: refused if malformed, scaled to norm <= 1."""
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {a.shape}")
-        norm = float(np.hypot(a[0], a[1]))
-        if not np.isfinite(norm):
+        if not (math.isfinite(a[0]) and math.isfinite(a[1])):
             raise ValueError(f"action must be finite, got {a.tolist()}")
-        if norm > 1.0:
-            a = a / norm
-        return a * self.config.dog.speed
+        scale = max(abs(a[0]), abs(a[1]))  # rescale first so huge actions cannot overflow the norm
+        v = complex(a[0], a[1]) / scale if scale > 1.0 else complex(a[0], a[1])
+        return v * (self.config.dog.speed / max(abs(v), 1.0))
 
     def _observation(self) -> np.ndarray:
-        return observation(self._pos[: self._n], self._pos[self._n], self.target)
+        return observation(self._z[: self._n], self._z[self._n], self._target_z)
 
     def _info(self, contacts: dict[str, int]) -> dict[str, Any]:
         return {

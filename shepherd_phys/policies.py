@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from shepherd_phys.config import ShepherdConfig
-from shepherd_phys.strombom import shepherd_heading
+from shepherd_phys.strombom import as_complex, shepherd_heading
 
 if TYPE_CHECKING:
     from shepherd_phys.env import ShepherdEnv
@@ -47,8 +47,11 @@ class StrombomShepherd:
         self._rng = np.random.default_rng(seed)
 
     def act(self, obs: np.ndarray, env: ShepherdEnv) -> np.ndarray:
-        heading = shepherd_heading(env.sheep_positions, env.dog_position, env.target, self.config, self._rng)
-        return heading.astype(np.float32)
+        dog, target = env.dog_position, env.target
+        heading = shepherd_heading(
+            as_complex(env.sheep_positions), complex(dog[0], dog[1]), complex(target[0], target[1]), self.config, self._rng
+        )
+        return np.array((heading.real, heading.imag), dtype=np.float32)
 
 
 class RandomPolicy:

@@ -206,8 +206,8 @@ class Renderer:
             cv2.add(front, back, dst=roi)
 
     def _draw_hud(self, img: np.ndarray, env: Any) -> None:
-        """Step, last reward, return and success in a translucent box at the bottom right,
-        the corner a flock driven from the top right to the bottom left visits least."""
+        """Step, last reward, return, success and a colour legend in a translucent box at the
+        bottom right, the corner a flock driven from the top right to the bottom left visits least."""
         import cv2
 
         font = cv2.FONT_HERSHEY_SIMPLEX
@@ -218,19 +218,31 @@ class Renderer:
             (f"reward {env.last_reward:+.1f}  return {env.episode_return:+.1f}", HUD_TEXT),
             ("SUCCESS" if env.success else "herding...", SUCCESS if env.success else HUD_TEXT),
         ]
+        legend = (("dog", DOG), ("GCM", GCM_TRAIL), ("sheep", SHEEP_FILL), ("target", TARGET_FILL))
         (_, text_h), baseline = cv2.getTextSize("Ag", font, font_scale, thickness)
         line_h = text_h + baseline + max(2, self.size // 150)
         pad = max(4, self.size // 100)
+        dot = max(3, text_h // 2)
         # Width from the widest text the HUD can show, so the box does not jitter in videos.
         widest = (f"step {self.config.task.max_steps}/{self.config.task.max_steps}", "reward +88.8  return -888.8")
-        width = max(cv2.getTextSize(t, font, font_scale, thickness)[0][0] for t in widest)
+        small = font_scale * 0.85
+        legend_width = sum(
+            2 * dot + pad // 2 + cv2.getTextSize(t, font, small, thickness)[0][0] + pad for t, _ in legend
+        ) - pad
+        width = max(legend_width, *(cv2.getTextSize(t, font, font_scale, thickness)[0][0] for t in widest))
         x1 = y1 = self.size - max(3, self.size // 120) - 4
-        x0, y0 = x1 - width - 2 * pad, y1 - len(lines) * line_h - pad
+        x0, y0 = x1 - width - 2 * pad, y1 - (len(lines) + 1) * line_h - pad
         roi = img[y0:y1, x0:x1]
         roi[:] = (roi * 0.4 + np.array(HUD_BOX) * 0.6).astype(np.uint8)
         for i, (text, colour) in enumerate(lines):
             y = y0 + pad + text_h + i * line_h
             cv2.putText(img, text, (x0 + pad, y), font, font_scale, colour, thickness, cv2.LINE_AA)
+        x, y = x0 + pad, y0 + pad + text_h + len(lines) * line_h
+        for text, colour in legend:
+            cv2.circle(img, (x + dot, y - text_h // 2), dot, colour, -1, cv2.LINE_AA)
+            x += 2 * dot + pad // 2
+            cv2.putText(img, text, (x, y), font, small, HUD_TEXT, thickness, cv2.LINE_AA)
+            x += cv2.getTextSize(text, font, small, thickness)[0][0] + pad
 
     def draw(self, env: Any) -> np.ndarray:
         """Render the env's current state as a new ``(size, size, 3)`` uint8 RGB array."""

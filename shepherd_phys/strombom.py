@@ -1,9 +1,13 @@
-"""Strömbom et al. (2014) rules, in vectorised numpy: the sheep's headings and the heuristic dog.
+"""Strömbom et al. (2014) rules in vectorised numpy: the sheep's headings and the heuristic dog.
+
+2-D vectors are complex numbers here (x + iy): a norm, a rotation or a pairwise difference
+is then a single numpy call, which is what makes a 10-sheep step cost microseconds.
+``as_complex`` / ``as_xy`` convert (zero-copy) from and to (N, 2) float arrays.
 
 These functions know nothing of physics: they turn positions into desired headings. The
-env turns headings into velocities applied as impulses to pymunk bodies; the pure update
-``positions + speed * heading`` (``pure_step``) is the model without physics, used as the
-reference in tests and benchmarks.
+env turns headings into velocities applied as impulses to pymunk bodies; ``pure_step``
+(``P' = P + delta H``, no physics) is the model's own update, the reference in tests and
+benchmarks.
 """
 
 from __future__ import annotations
@@ -15,27 +19,30 @@ from scipy.spatial import cKDTree
 
 from shepherd_phys.config import ShepherdConfig
 
-
-def unit_rows(v: np.ndarray) -> np.ndarray:
-    """Each row of ``v`` scaled to unit length; zero rows stay zero."""
-    norm = np.sqrt(np.einsum("ij,ij->i", v, v))
-    out = np.zeros_like(v)
-    np.divide(v, norm[:, None], out=out, where=norm[:, None] > 0.0)
-    return out
+_TINY = 1e-300  # divides zero vectors to zero in unit()
 
 
-def unit(v: np.ndarray) -> np.ndarray:
-    """``v`` (a 2-vector) scaled to unit length; the zero vector stays zero."""
-    n = math.hypot(v[0], v[1])
-    return v / n if n > 0.0 else np.zeros(2)
+def as_complex(xy: np.ndarray) -> np.ndarray:
+    """(N, 2) float64 -> (N,) complex128, sharing memory when ``xy`` is C-contiguous."""
+    return np.ascontiguousarray(xy, dtype=np.float64).view(np.complex128)[..., 0]
+
+
+def as_xy(z: np.ndarray) -> np.ndarray:
+    """(N,) complex128 -> (N, 2) float64 view."""
+    return z.view(np.float64).reshape(*z.shape, 2)
+
+
+def unit(z: np.ndarray) -> np.ndarray:
+    """Each vector scaled to unit length; zero vectors stay zero."""
+    return z / np.maximum(np.abs(z), _TINY)
 
 
 class Neighbours:
     """Repulsion and attraction neighbourhoods of every sheep.
 
-    Small flocks use dense pairwise distances (fastest below ~64 sheep); larger ones a
-    KD-tree (O(N log N)). With n = N - 1 the local centre of mass of sheep i is the mean
-    of all others, computed in O(N) without any search.
+    Small flocks use dense pairwise differences (fastest below ~64 sheep); larger ones one
+    KD-tree per step (O(N log N)). With n = N - 1 the local centre of mass of sheep i is
+    the mean of all others, computed in O(N) without any search.
     """
 
     def __init__(self, cfg: ShepherdConfig) -> None:
@@ -44,95 +51,82 @@ class Neighbours:
         self.n = cfg.n_neighbours
         self.use_tree = self.n_sheep > cfg.physics.kdtree_threshold
 
-    def repulsion(self, pos: np.ndarray) -> np.ndarray:
-        """R^a_i: unit sum of unit vectors away from every other sheep within r_a."""
-        if self.n_sheep < 2:
-            return np.zeros_like(pos)
-        if self.use_tree:
-            pairs = cKDTree(pos).query_pairs(self.r_a, output_type="ndarray")
-            if len(pairs) == 0:
-                return np.zeros_like(pos)
-            i, j = pairs[:, 0], pairs[:, 1]
-            away = unit_rows(pos[i] - pos[j])
-            total = np.empty_like(pos)
-            for axis in range(2):
-                total[:, axis] = np.bincount(i, away[:, axis], self.n_sheep) - np.bincount(
-                    j, away[:, axis], self.n_sheep
-                )
-            return unit_rows(total)
-        diff = pos[:, None, :] - pos[None, :, :]
-        dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        close = (dist <= self.r_a) & (dist > 0.0)
-        if not close.any():
-            return np.zeros_like(pos)
-        weight = np.divide(close, dist, out=np.zeros_like(dist), where=close)
-        return unit_rows(np.einsum("ij,ijk->ik", weight, diff))
-
-    def local_centres(self, pos: np.ndarray) -> np.ndarray:
-        """LCM_i: centre of mass of the n nearest other sheep (n = N - 1: all others)."""
-        if self.n_sheep < 2:
-            return pos.copy()
-        if self.n == self.n_sheep - 1:
-            return (pos.sum(axis=0) - pos) / (self.n_sheep - 1)
-        if self.use_tree:
-            _, idx = cKDTree(pos).query(pos, k=self.n + 1)
-            idx = idx[:, 1:]
-        else:
-            diff = pos[:, None, :] - pos[None, :, :]
-            d2 = np.einsum("ijk,ijk->ij", diff, diff)
-            np.fill_diagonal(d2, np.inf)
+    def __call__(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_a, LCM)``: the unit repulsion from sheep within r_a, and each sheep's local
+        centre of mass (its n nearest others)."""
+        n_sheep = self.n_sheep
+        if n_sheep < 2:
+            return np.zeros_like(z), z.copy()
+        all_others = self.n == n_sheep - 1
+        if not self.use_tree:
+            diff = z[:, None] - z[None, :]
+            dist = np.abs(diff)
+            repulsion = unit(((diff / np.maximum(dist, _TINY)) * (dist <= self.r_a)).sum(axis=1))
+            if all_others:
+                return repulsion, (z.sum() - z) / (n_sheep - 1)
+            d2 = dist + np.diag(np.full(n_sheep, np.inf))
             idx = np.argpartition(d2, self.n - 1, axis=1)[:, : self.n]
-        return pos[idx].mean(axis=1)
+            return repulsion, z[idx].mean(axis=1)
+        xy = as_xy(z)
+        tree = cKDTree(xy)
+        pairs = tree.query_pairs(self.r_a, output_type="ndarray")
+        repulsion = np.zeros_like(z)
+        if len(pairs):
+            i, j = pairs[:, 0], pairs[:, 1]
+            away = unit(z[i] - z[j])
+            total = np.bincount(i, away.real, n_sheep) - np.bincount(j, away.real, n_sheep)
+            total = total + 1j * (np.bincount(i, away.imag, n_sheep) - np.bincount(j, away.imag, n_sheep))
+            repulsion = unit(total)
+        if all_others:
+            return repulsion, (z.sum() - z) / (n_sheep - 1)
+        _, idx = tree.query(xy, k=self.n + 1)
+        return repulsion, z[idx[:, 1:]].mean(axis=1)
 
 
 def sheep_headings(
-    pos: np.ndarray,
+    z: np.ndarray,
     prev_heading: np.ndarray,
-    dog: np.ndarray,
+    dog: complex,
     cfg: ShepherdConfig,
     neighbours: Neighbours,
     rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One step of Strömbom's sheep rule.
+    """One step of Strömbom's sheep rule on complex positions ``z`` (N,).
 
-    Returns ``(heading, moving)``: unit headings (N, 2) and which sheep move this step.
-    A sheep within r_s of the dog moves along
-    ``H = h H_prev + c C + rho_a R^a + rho_s R^s + e eps`` (each term a unit vector);
-    one out of range grazes: with probability p_graze it steps along
+    Returns ``(heading, moving)``: unit headings (N,) complex and which sheep move this
+    step. A sheep within r_s of the dog moves along
+    ``H = h H_prev + c C + rho_a R^a + rho_s R^s + e eps`` (each term a unit vector); one
+    out of range grazes: with probability p_graze it steps along
     ``h H_prev + rho_a R^a + e eps``, otherwise it stands. Draws 2N uniforms from ``rng``.
     """
     s = cfg.sheep
-    draws = rng.random((2, len(pos)))
-    angle = 2.0 * math.pi * draws[0]
-    noise = np.stack((np.cos(angle), np.sin(angle)), axis=1)
-    from_dog = pos - dog
-    dist_dog = np.sqrt(np.einsum("ij,ij->i", from_dog, from_dog))
+    draws = rng.random((2, len(z)))
+    noise = np.exp((2j * math.pi) * draws[0])
+    from_dog = z - dog
+    dist_dog = np.abs(from_dog)
     alert = dist_dog <= s.r_s
-    heading = s.h * prev_heading + s.rho_a * neighbours.repulsion(pos) + s.e * noise
-    if alert.any():
-        attraction = unit_rows(neighbours.local_centres(pos) - pos)
-        flee = np.divide(from_dog, dist_dog[:, None], out=np.zeros_like(from_dog), where=dist_dog[:, None] > 0)
-        heading += alert[:, None] * (s.c * attraction + s.rho_s * flee)
-    moving = alert | (draws[1] < s.p_graze)
-    heading = unit_rows(heading)
-    return heading, moving
+    repulsion, centres = neighbours(z)
+    heading = s.h * prev_heading + s.rho_a * repulsion + s.e * noise
+    pull = s.c * unit(centres - z) + s.rho_s * from_dog / np.maximum(dist_dog, _TINY)
+    heading = unit(heading + pull * alert)
+    return heading, alert | (draws[1] < s.p_graze)
 
 
 def pure_step(
-    pos: np.ndarray,
+    z: np.ndarray,
     prev_heading: np.ndarray,
-    dog: np.ndarray,
+    dog: complex,
     cfg: ShepherdConfig,
     neighbours: Neighbours,
     rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Strömbom's update without physics: ``P' = P + delta H`` for moving sheep.
+    """Strömbom's update without physics: ``P' = P + delta H`` for the sheep that move.
 
-    Returns the new positions and the headings to carry into the next step.
+    Returns the new positions and the headings to carry into the next step (a sheep that
+    stands keeps its previous heading).
     """
-    heading, moving = sheep_headings(pos, prev_heading, dog, cfg, neighbours, rng)
-    new_heading = np.where(moving[:, None], heading, prev_heading)
-    return pos + cfg.sheep.speed * heading * moving[:, None], new_heading
+    heading, moving = sheep_headings(z, prev_heading, dog, cfg, neighbours, rng)
+    return z + cfg.sheep.speed * heading * moving, np.where(moving, heading, prev_heading)
 
 
 def collected_threshold(n_sheep: int, r_a: float) -> float:
@@ -140,36 +134,41 @@ def collected_threshold(n_sheep: int, r_a: float) -> float:
     return r_a * n_sheep ** (2.0 / 3.0)
 
 
-def shepherd_point(sheep: np.ndarray, target: np.ndarray, r_a: float) -> tuple[np.ndarray, bool]:
+def furthest_from_centre(z: np.ndarray) -> tuple[complex, int, float]:
+    """``(GCM, index of the sheep furthest from it, that distance)``."""
+    gcm = z.sum() / len(z)
+    dist = np.abs(z - gcm)
+    far = int(dist.argmax())
+    return gcm, far, float(dist[far])
+
+
+def shepherd_point(z: np.ndarray, target: complex, r_a: float) -> tuple[complex, bool]:
     """The heuristic dog's goal: ``(point, driving)``.
 
-    Driving (all sheep within f(N) of the GCM): r_a sqrt(N) behind the GCM, away from the
+    Driving (every sheep within f(N) of the GCM): r_a sqrt(N) behind the GCM, away from the
     target. Collecting: r_a behind the sheep furthest from the GCM, away from the GCM.
     """
-    n = len(sheep)
-    gcm = sheep.mean(axis=0)
-    off = sheep - gcm
-    d2 = np.einsum("ij,ij->i", off, off)
-    far = int(np.argmax(d2))
-    if d2[far] < collected_threshold(n, r_a) ** 2:
-        return gcm + r_a * math.sqrt(n) * unit(gcm - target), True
-    return sheep[far] + r_a * unit(off[far]), False
+    n = len(z)
+    gcm, far, dist = furthest_from_centre(z)
+    if dist < collected_threshold(n, r_a):
+        behind = gcm - target
+        return gcm + r_a * math.sqrt(n) * behind / max(abs(behind), _TINY), True
+    return z[far] + r_a * (z[far] - gcm) / max(dist, _TINY), False
 
 
 def shepherd_heading(
-    sheep: np.ndarray,
-    dog: np.ndarray,
-    target: np.ndarray,
+    z: np.ndarray,
+    dog: complex,
+    target: complex,
     cfg: ShepherdConfig,
     rng: np.random.Generator,
-) -> np.ndarray:
-    """Strömbom's dog: unit heading to its goal point plus e-weighted noise; zero (stall)
-    when any sheep is within 3 r_a."""
+) -> complex:
+    """Strömbom's dog: unit heading to its goal point plus e-weighted noise; zero (a stall)
+    when any sheep is within 3 r_a. Draws one uniform from ``rng`` unless stalled."""
     r_a = cfg.sheep.r_a
-    d = sheep - dog
-    if np.einsum("ij,ij->i", d, d).min() < (3.0 * r_a) ** 2:
-        return np.zeros(2)
-    point, _ = shepherd_point(sheep, target, r_a)
-    angle = 2.0 * math.pi * rng.random()
-    noise = np.array((math.cos(angle), math.sin(angle)))
-    return unit(unit(point - dog) + cfg.dog.e * noise)
+    if np.abs(z - dog).min() < 3.0 * r_a:
+        return 0j
+    point, _ = shepherd_point(z, target, r_a)
+    to_point = point - dog
+    heading = to_point / max(abs(to_point), _TINY) + cfg.dog.e * complex(np.exp(2j * math.pi * rng.random()))
+    return heading / max(abs(heading), _TINY)
