@@ -7,7 +7,8 @@ demonstrations file at once (atomic rewrite), so closing the window, a crash or 
 loses at most the episode in progress.
 
 The control mapping and the session bookkeeping are plain functions and classes, testable
-without a display; only :class:`TeleopWindow` touches Tk (imported lazily).
+without a display; only :class:`TeleopWindow` touches Tk (imported lazily, so this module
+imports where Tk is missing).
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ from typing import Any
 import numpy as np
 
 from shepherd_phys.config import ShepherdConfig, make_config
+from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.render import Renderer
+from shepherd_phys.rollout import EpisodeRecorder
 
 POLICY_NAME = "human"
 """The ``policy`` recorded in the metadata of teleoperated demonstrations."""
@@ -48,6 +52,8 @@ class TeleopConfig:
     """Episodes to record; the window closes by itself after the last."""
     seed: int = 0
     """Seed of the first episode; episode i uses ``seed + i``."""
+    preset: str = "open"
+    """World preset (``open`` or ``gate``)."""
     n_sheep: int = 10
     """Flock size."""
     max_steps: int = 1000
@@ -65,7 +71,7 @@ class TeleopConfig:
 
     def env_config(self) -> ShepherdConfig:
         """The env config recorded with every episode."""
-        return make_config("open", n_sheep=self.n_sheep, max_steps=self.max_steps)
+        return make_config(self.preset, n_sheep=self.n_sheep, max_steps=self.max_steps)
 
 
 # -- control mapping (pure) --------------------------------------------------------------
@@ -224,11 +230,6 @@ class TeleopWindow:
     def __init__(self, root: Any, cfg: TeleopConfig, session: TeleopSession) -> None:
         import tkinter as tk
 
-        from shepherd_phys.env import ShepherdEnv
-        from shepherd_phys.render import Renderer
-        from shepherd_phys.rollout import EpisodeRecorder
-
-        self._recorder_cls = EpisodeRecorder
         self.root = root
         self.cfg = cfg
         self.session = session
@@ -252,9 +253,10 @@ class TeleopWindow:
         self.canvas.pack()
         self.photo = tk.PhotoImage(master=root, width=size, height=size)
         self.canvas.create_image(0, 0, anchor="nw", image=self.photo)
-        self.status = tk.Label(root, anchor="w", font=("TkFixedFont", 10))
+        # Labels wrap at the frame's width, so the window is exactly as wide as the frame.
+        self.status = tk.Label(root, anchor="w", justify="left", wraplength=size)
         self.status.pack(fill="x")
-        tk.Label(root, text=HELP_TEXT, anchor="w", fg="#555555").pack(fill="x")
+        tk.Label(root, text=HELP_TEXT, anchor="w", justify="left", wraplength=size, fg="#555555").pack(fill="x")
 
         root.bind("<KeyPress>", self._on_press)
         root.bind("<KeyRelease>", self._on_release)
@@ -266,7 +268,7 @@ class TeleopWindow:
     # episode lifecycle
     def _start_episode(self) -> None:
         obs, _ = self.env.reset(seed=self.session.current_seed)
-        self.recorder = self._recorder_cls(self.env, self.session.current_seed, obs)
+        self.recorder = EpisodeRecorder(self.env, self.session.current_seed, obs)
         self._show()
         self._schedule(time.perf_counter() + self.period)
 
@@ -313,7 +315,8 @@ class TeleopWindow:
     def interrupt(self, *_: Any) -> None:
         """SIGINT handler: end the session cleanly from inside the Tk loop."""
         self.interrupted = True
-        self.root.after_idle(self.close)
+        if not self._closed:
+            self.root.after_idle(self.close)
 
     # the real-time loop
     def _schedule(self, at: float) -> None:
@@ -444,8 +447,8 @@ def run_teleop(cfg: TeleopConfig) -> int:
 
 def cli_teleop(args: argparse.Namespace) -> int:
     """``shepherd-phys teleop --episodes 20 --seed 0 --out demos/human.npz [--sheep 10] [--hz 10]
-    [--max-steps 1000] [--overwrite]``."""
+    [--max-steps 1000] [--preset open] [--overwrite]``."""
     return run_teleop(TeleopConfig(
-        out=Path(args.out), episodes=args.episodes, seed=args.seed, n_sheep=args.sheep,
-        max_steps=args.max_steps, hz=args.hz, overwrite=args.overwrite,
+        out=Path(args.out), episodes=args.episodes, seed=args.seed, preset=getattr(args, "preset", "open"),
+        n_sheep=args.sheep, max_steps=args.max_steps, hz=args.hz, overwrite=args.overwrite,
     ))

@@ -88,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sheep", type=int, default=10)
     p.add_argument("--hz", type=float, default=10.0, help="env steps per second (default %(default)s)")
     p.add_argument("--max-steps", type=int, default=1000)
+    p.add_argument("--preset", default="open", help="world preset: open | gate (default %(default)s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
     p.set_defaults(handler="agents.teleop:cli_teleop")
     return parser

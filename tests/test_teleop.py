@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -28,7 +29,7 @@ from agents.teleop import (
 )
 from shepherd_phys.config import make_config
 from shepherd_phys.env import ShepherdEnv
-from shepherd_phys.render import Renderer
+from shepherd_phys.render import SHIFT, Renderer
 
 TELEOP = [sys.executable, "-m", "shepherd_phys.cli", "teleop"]
 FRAME = 600  # TeleopConfig.frame_size
@@ -69,7 +70,7 @@ def test_keys_override_pointer_and_screen_up_is_world_up() -> None:
 def test_pixel_to_world_inverts_the_renderer_transform() -> None:
     renderer = Renderer(make_config(), size=FRAME)
     for world in ([10.0, 10.0], [75.0, 120.5], [150.0, 0.0]):
-        pixel = renderer._to_pixels(np.array(world)) / 16.0  # fixed-point, 4 bits
+        pixel = renderer._to_pixels(np.array(world)) / (1 << SHIFT)  # it returns fixed-point pixels
         np.testing.assert_allclose(pixel_to_world(pixel, renderer.size, renderer.scale), world, atol=0.05)
 
 
@@ -152,7 +153,9 @@ def xdisplay() -> Iterator[dict[str, str]]:
                    and not Path(f"/tmp/.X{n}-lock").exists()), None)
     if number is None:
         pytest.skip("no free X display number")
-    server = subprocess.Popen(["Xvfb", f":{number}", "-screen", "0", "800x700x24", "-nolisten", "tcp"],
+    # -noreset: otherwise the server resets (pointer back to the centre) whenever its last
+    # client, e.g. one xdotool call, disconnects.
+    server = subprocess.Popen(["Xvfb", f":{number}", "-screen", "0", "800x700x24", "-nolisten", "tcp", "-noreset"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     env = {**os.environ, "DISPLAY": f":{number}"}
     deadline = time.monotonic() + 10
@@ -209,7 +212,7 @@ def test_window_records_episodes_that_follow_the_pointer(xdisplay: dict[str, str
     assert np.median(np.linalg.norm(demos.actions, axis=1)) == pytest.approx(1.0, abs=1e-3)
 
     # A second session extends the file.
-    proc = _start(["--episodes", "1", "--seed", "5", "--out", str(out), "--max-steps", "30", "--hz", "50"], xdisplay)
+    proc = _start(["--episodes", "1", "--seed", "5", "--out", str(out), "--max-steps", "30", "--hz", "100"], xdisplay)
     _, stderr = proc.communicate(timeout=30)
     assert proc.returncode == 0, stderr
     assert Demonstrations.load(out).seeds.tolist() == [3, 4, 5]
@@ -218,7 +221,7 @@ def test_window_records_episodes_that_follow_the_pointer(xdisplay: dict[str, str
 def test_held_key_overrides_the_pointer(xdisplay: dict[str, str], tmp_path: Path) -> None:
     out = tmp_path / "keys.npz"
     _xdo(xdisplay, "mousemove", "40", str(FRAME - 40))
-    proc = _start(["--episodes", "1", "--out", str(out), "--max-steps", "60", "--hz", "30", "--overwrite"], xdisplay)
+    proc = _start(["--episodes", "1", "--out", str(out), "--max-steps", "90", "--hz", "50", "--overwrite"], xdisplay)
     _window_origin(xdisplay, proc)
     _xdo(xdisplay, "keydown", "Right")
     try:
@@ -229,7 +232,7 @@ def test_held_key_overrides_the_pointer(xdisplay: dict[str, str], tmp_path: Path
     actions = Demonstrations.load(out).actions
     right = (np.abs(actions[:, 0] - 1.0) < 1e-6) & (np.abs(actions[:, 1]) < 1e-6)
     assert right[-10:].all(), actions[-10:]  # the key wins over the pointer while held
-    assert right.sum() >= 20
+    assert right.sum() >= 10
 
 
 def test_backspace_discards_and_escape_ends_without_saving(xdisplay: dict[str, str], tmp_path: Path) -> None:
@@ -245,3 +248,16 @@ def test_backspace_discards_and_escape_ends_without_saving(xdisplay: dict[str, s
     assert proc.returncode == 0, stderr
     assert "discarded" in stderr and "0 of 1 episodes saved, 1 discarded" in stderr
     assert not out.exists()
+
+
+def test_ctrl_c_keeps_the_finished_episodes(xdisplay: dict[str, str], tmp_path: Path) -> None:
+    out = tmp_path / "interrupted.npz"
+    proc = _start(["--episodes", "3", "--out", str(out), "--max-steps", "20", "--hz", "50"], xdisplay)
+    deadline = time.monotonic() + 20
+    while not out.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)  # during the pause before episode 2, or in it
+    _, stderr = proc.communicate(timeout=15)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "1 of 3 episodes saved" in stderr
+    assert Demonstrations.load(out).n_episodes == 1

@@ -1,0 +1,52 @@
+"""`shepherd-phys simulate` and the episode record it is built on."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from shepherd_phys.cli import main
+from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.policies import RandomPolicy, StrombomShepherd
+from shepherd_phys.rollout import Episode, run_episode
+
+
+def test_simulate_json_summary(capsys):
+    assert main(["simulate", "--episodes", "3", "--seed", "1000", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 3 and 0.0 <= out["success_rate"] <= 1.0
+    for key in ("mean_steps", "std_steps", "reward_per_action", "std_reward_per_action"):
+        assert np.isfinite(out[key])
+
+
+def test_simulate_refuses_unknown_policy(capsys):
+    assert main(["simulate", "--policy", "telepathy", "--episodes", "1"]) == 2
+    assert "unknown policy" in capsys.readouterr().err
+
+
+def test_simulate_without_cv2_or_torch_imports():
+    code = "import sys; from shepherd_phys.cli import main; main(['simulate','--episodes','1','--max-steps','20']); " \
+           "assert 'torch' not in sys.modules and 'cv2' not in sys.modules, [m for m in ('torch','cv2') if m in sys.modules]"
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+
+
+def test_episode_record_is_consistent():
+    env = ShepherdEnv(max_steps=40)
+    ep = run_episode(env, RandomPolicy(), seed=5)
+    assert ep.steps == 40 and ep.truncated and not ep.success
+    assert ep.observations.shape == (41, 6) and ep.actions.shape == (40, 2) and ep.rewards.shape == (40,)
+    assert ep.dog_positions.shape == (41, 2) and ep.gcm_positions.shape == (41, 2)
+    assert ep.reward_per_action == pytest.approx(ep.rewards.sum() / 40, rel=1e-6)
+    again = run_episode(env, RandomPolicy(), seed=5)
+    assert np.array_equal(ep.observations, again.observations) and np.array_equal(ep.actions, again.actions)
+    with pytest.raises(ValueError, match="T \\+ 1"):
+        Episode(ep.observations[:-1], ep.actions, ep.rewards, 5, False, False, True, ep.dog_positions, ep.gcm_positions)
+
+
+def test_heuristic_episode_succeeds_and_earns_the_bonus():
+    env = ShepherdEnv()
+    ep = run_episode(env, StrombomShepherd(env.config), seed=1000)
+    assert ep.success and ep.terminated and ep.rewards[-1] > 9.0
+    assert np.hypot(*(ep.gcm_positions[-1] - env.target)) < env.config.task.success_radius
