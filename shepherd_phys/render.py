@@ -35,20 +35,60 @@ MIN_SHEEP_PIXELS = 3.0
 """Smallest drawn sheep radius at 600 px (scaled with the image): true to scale a sheep is
 2 px wide, which reads as noise; bodies are drawn bigger rather than invisible."""
 
+MIN_LEVEL = 6
+"""Sprite pixels below this level (of 255; under 5 % rim coverage) are dropped: invisible,
+and a sixth of the per-sheep work."""
+
 SHIFT = 4
 """Fixed-point bits for cv2 drawing: coordinates are passed multiplied by 2**SHIFT, so
 antialiased shapes sit at sub-pixel positions instead of jumping from pixel to pixel."""
 
 
 @dataclass(frozen=True)
-class _Stamp:
-    """An antialiased disc as pixel offsets from its centre and their coverage (0-255)."""
+class _SheepStamp:
+    """The antialiased sheep sprite (a light disc on a dark rim) as data for bulk stamping.
+
+    Each sprite pixel has a ``level`` in 0-255: 0-127 is rim coverage, 128-255 the fill
+    over a full rim. Where sheep overlap the highest level wins, so fills lie over rims
+    and a dense flock reads as one light mass with a dark outline.
+    """
 
     dy: np.ndarray
+    """Row offsets of the sprite's pixels from the sheep's centre pixel, by ascending level."""
     dx: np.ndarray
-    coverage: np.ndarray
-    half: int
-    """Half-width of the square the disc fits in, in pixels."""
+    """Column offsets, same order."""
+    level: np.ndarray
+    """uint8 level of each pixel, ascending."""
+    background_weight: np.ndarray
+    """(256,) uint16: weight of the underlying pixel at each level, out of 256."""
+    premultiplied: np.ndarray
+    """(256, 3) uint16: the sprite colour at each level times (256 - background_weight)."""
+    opaque: np.ndarray
+    """(256,) 3-byte colours (``V3``) at levels with zero background weight (>= 127)."""
+    translucent: int
+    """How many of the sprite's (ascending) pixels have a level below 127 and so show the
+    background through; the rest are opaque and need no read of what lies under them."""
+
+
+@dataclass(frozen=True)
+class _HudLayout:
+    """Where and how the HUD's text goes; measured once per renderer."""
+
+    font: int
+    scale: float
+    small: float
+    """Font scale of the legend labels."""
+    thickness: int
+    dot: int
+    """Radius of the legend's colour dots, pixels."""
+    box: tuple[int, int, int, int]
+    """(x0, y0, x1, y1) of the translucent backdrop."""
+    shade: np.ndarray
+    """The backdrop colour as an image of the box's size, for cv2.addWeighted."""
+    lines: list[tuple[int, int]]
+    """Text origins of the three status lines."""
+    legend: list[tuple[str, tuple[int, int, int], tuple[int, int], tuple[int, int]]]
+    """(label, colour, dot centre, text origin) per legend entry."""
 
 
 class Renderer:
@@ -66,18 +106,23 @@ class Renderer:
         self.size = int(size)
         self.scale = self.size / config.task.paddock_size
         """Pixels per world unit."""
+        self._sheep_radius = self._radius(config.sheep.radius, minimum=self.size * MIN_SHEEP_PIXELS / 600)
+        self._margin = self._sheep_radius // (1 << SHIFT) + 3
+        """Drawing happens on a canvas this many pixels larger on each side than the frame, so
+        sheep stamps near the fence need no bounds checks; the frame is cropped from it."""
         self._background: np.ndarray | None = None
         self._background_target: tuple[float, float] | None = None
-        self._stamps: tuple[_Stamp, _Stamp] | None = None
+        self._stamp: _SheepStamp | None = None
+        self._hud: _HudLayout | None = None
 
     # -- coordinates -------------------------------------------------------------------
 
     def _to_pixels(self, points: np.ndarray) -> np.ndarray:
-        """World points (..., 2) to fixed-point pixel coordinates (x right, y down) as int32."""
+        """World points (..., 2) to fixed-point canvas coordinates (x right, y down) as int32."""
         points = np.asarray(points, dtype=np.float64)
         px = np.empty(points.shape, dtype=np.float64)
-        px[..., 0] = points[..., 0] * self.scale
-        px[..., 1] = self.size - points[..., 1] * self.scale
+        px[..., 0] = self._margin + points[..., 0] * self.scale
+        px[..., 1] = self._margin + self.size - points[..., 1] * self.scale
         return np.rint(px * (1 << SHIFT)).astype(np.int32)
 
     def _radius(self, world_radius: float, minimum: float = 1.0) -> int:
@@ -91,10 +136,11 @@ class Renderer:
     # -- static layer --------------------------------------------------------------------
 
     def _draw_background(self, target: tuple[float, float]) -> np.ndarray:
-        """Grass, grid, obstacles, target zone and fence, drawn once."""
+        """Grass, grid, obstacles, target zone and fence on the (margin-padded) canvas, drawn once."""
         import cv2
 
-        img = np.empty((self.size, self.size, 3), dtype=np.uint8)
+        side = self.size + 2 * self._margin
+        img = np.empty((side, side, 3), dtype=np.uint8)
         img[:] = GRASS
         task = self.config.task
         # A faint 25-unit grid gives a sense of scale without drawing attention.
@@ -130,7 +176,8 @@ class Renderer:
 
         # The paddock fence: its inner edge is the world boundary.
         fence = max(3, self.size // 120)
-        cv2.rectangle(img, (0, 0), (self.size - 1, self.size - 1), FENCE, 2 * fence)
+        first, last = self._margin, self._margin + self.size - 1
+        cv2.rectangle(img, (first, first), (last, last), FENCE, 2 * fence)
         return img
 
     def _background_for(self, target: tuple[float, float]) -> np.ndarray:
@@ -143,6 +190,7 @@ class Renderer:
     # -- moving parts --------------------------------------------------------------------
 
     def _draw_trail(self, img: np.ndarray, trail: list[np.ndarray], colour: tuple[int, int, int]) -> None:
+        """The path so far as one antialiased polyline."""
         import cv2
 
         if len(trail) < 2:
@@ -151,119 +199,150 @@ class Renderer:
         # Thickness 1: a 2-px AA polyline costs ~10x more (1.4 ms for 1000 points).
         cv2.polylines(img, [pts], False, colour, max(1, self.size // 500), cv2.LINE_AA, SHIFT)
 
-    def _sheep_stamps(self) -> tuple[_Stamp, _Stamp]:
-        """Antialiased coverage of the sheep's dark rim disc and light fill disc.
-
-        Drawn once here rather than as two cv2 AA circles per sheep per frame, which cost
-        ~7 ms for 1000 sheep; stamping all sheep at once with numpy costs ~1-2 ms.
-        """
-        if self._stamps is None:
+    def _sheep_stamp(self) -> _SheepStamp:
+        """Rasterise the sheep sprite once (cv2 AA circles), for :meth:`_draw_sheep`."""
+        if self._stamp is None:
             import cv2
 
-            radius = self._radius(self.config.sheep.radius, minimum=self.size * MIN_SHEEP_PIXELS / 600)
-            half = radius // (1 << SHIFT) + 3
+            half = self._margin
             centre = (half << SHIFT, half << SHIFT)
-            stamps = []
-            for r in (radius + (1 << SHIFT), radius):
-                canvas = np.zeros((2 * half + 1, 2 * half + 1), dtype=np.uint8)
-                cv2.circle(canvas, centre, r, 255, -1, cv2.LINE_AA, SHIFT)
-                dy, dx = np.nonzero(canvas)
-                # Ascending coverage: where sheep overlap, the last (largest) value is kept.
-                order = np.argsort(canvas[dy, dx], kind="stable")
-                dy, dx = dy[order], dx[order]
-                stamps.append(_Stamp(dy - half, dx - half, canvas[dy, dx], half))
-            self._stamps = (stamps[0], stamps[1])
-        return self._stamps
+            outer = np.zeros((2 * half + 1, 2 * half + 1), dtype=np.uint8)
+            inner = np.zeros_like(outer)
+            cv2.circle(outer, centre, self._sheep_radius + (1 << SHIFT), 255, -1, cv2.LINE_AA, SHIFT)
+            cv2.circle(inner, centre, self._sheep_radius, 255, -1, cv2.LINE_AA, SHIFT)
+            level = np.rint(outer * (127 / 255) + inner * (128 / 255)).astype(np.uint8)
+            dy, dx = np.nonzero(level >= MIN_LEVEL)
+            order = np.argsort(level[dy, dx], kind="stable")
+            dy, dx = dy[order], dx[order]
 
-    def _draw_sheep(self, img: np.ndarray, positions: np.ndarray) -> None:
-        """Stamp every sheep's rim, then every sheep's fill, into the flock's bounding box."""
-        import cv2
+            levels = np.arange(256.0)
+            rim = np.minimum(levels / 127.0, 1.0)
+            fill = np.clip((levels - 127.0) / 128.0, 0.0, 1.0)[:, None]
+            colour = fill * np.array(SHEEP_FILL) + (1.0 - fill) * np.array(SHEEP_EDGE)
+            weight = np.rint((1.0 - rim) * 256.0)
+            # Floor keeps pixel * weight + premultiplied <= 255 * 256 (no uint16 overflow).
+            premultiplied = np.floor(colour * (256.0 - weight)[:, None]).astype(np.uint16)
+            # What the blend gives where the weight is 0, as whole pixels.
+            opaque = np.ascontiguousarray((premultiplied >> 8).astype(np.uint8)).view("V3").ravel()
+            self._stamp = _SheepStamp(
+                (dy - half).astype(np.intp),
+                (dx - half).astype(np.intp),
+                level[dy, dx],
+                weight.astype(np.uint16),
+                premultiplied,
+                opaque,
+                int(np.count_nonzero(level[dy, dx] < 127)),
+            )
+        return self._stamp
 
+    def _draw_sheep(self, canvas: np.ndarray, positions: np.ndarray) -> None:
+        """Stamp the sheep sprite at every sheep at once with numpy (``canvas`` is contiguous).
+
+        Two cv2 AA circles per sheep cost ~4-7 ms for 1000 sheep; this costs ~1-2 ms. Centres
+        are clamped to the paddock, so every stamp lies inside the canvas margin.
+        """
         if len(positions) == 0:
             return
-        rim, fill = self._sheep_stamps()
-        centres = (self._to_pixels(positions) + (1 << (SHIFT - 1))) >> SHIFT
-        x0 = max(int(centres[:, 0].min()) - rim.half, 0)
-        y0 = max(int(centres[:, 1].min()) - rim.half, 0)
-        x1 = min(int(centres[:, 0].max()) + rim.half + 1, img.shape[1])
-        y1 = min(int(centres[:, 1].max()) + rim.half + 1, img.shape[0])
-        if x1 <= x0 or y1 <= y0:
-            return
-        roi = img[y0:y1, x0:x1]
-        h, w = roi.shape[:2]
-        for stamp, colour in ((rim, SHEEP_EDGE), (fill, SHEEP_FILL)):
-            # (offset, sheep) order so each coverage level is written for all sheep in turn.
-            ys = (stamp.dy[:, None] + (centres[None, :, 1] - y0)).ravel()
-            xs = (stamp.dx[:, None] + (centres[None, :, 0] - x0)).ravel()
-            keep = (ys >= 0) & (ys < h) & (xs >= 0) & (xs < w)
-            mask = np.zeros(h * w, dtype=np.uint8)
-            mask[(ys * w + xs)[keep]] = np.repeat(stamp.coverage, len(centres))[keep]
-            mask3 = cv2.merge([mask.reshape(h, w)] * 3)
-            solid = np.empty_like(roi)
-            solid[:] = colour
-            front = cv2.multiply(solid, mask3, scale=1 / 255)
-            back = cv2.multiply(roi, cv2.bitwise_not(mask3), scale=1 / 255)
-            cv2.add(front, back, dst=roi)
+        stamp = self._sheep_stamp()
+        first, last = self._margin, self._margin + self.size - 1
+        centres = np.clip((self._to_pixels(positions) + (1 << (SHIFT - 1))) >> SHIFT, first, last).astype(np.intp)
+        width = canvas.shape[1]
+        # (pixel, sheep) order: every sheep's lowest levels are written first, highest last.
+        pixels = ((stamp.dy * width + stamp.dx)[:, None] + (centres[:, 1] * width + centres[:, 0])[None, :]).ravel()
+        # Resolve overlaps in a scratch strip of the rows the flock covers: the last write wins.
+        top = (int(centres[:, 1].min()) - self._margin) * width
+        scratch = np.zeros((int(centres[:, 1].max()) + self._margin + 1) * width - top, dtype=np.uint8)
+        local = pixels - top
+        scratch[local] = np.repeat(stamp.level, len(centres))
+        won = scratch[local]
+        flat = canvas.reshape(-1).view("V3")  # one 3-byte item per pixel: fast gather/scatter
+        # Rim-fringe entries come first (ascending levels): blend them with what lies under.
+        # Every entry of a pixel computes the same value from its winning level, and the
+        # background is read before anything is written, so write order does not matter.
+        fringe = stamp.translucent * len(centres)
+        edge, edge_won = pixels[:fringe], won[:fringe]
+        under = flat[edge].view(np.uint8).reshape(-1, 3).astype(np.uint16)
+        under *= np.take(stamp.background_weight, edge_won)[:, None]
+        under += np.take(stamp.premultiplied, edge_won, axis=0)
+        flat[edge] = np.ascontiguousarray((under >> 8).astype(np.uint8)).view("V3").ravel()
+        # The rest won levels >= their own >= 127: opaque, copied straight from the table.
+        flat[pixels[fringe:]] = np.take(stamp.opaque, won[fringe:])
+
+    def _hud_layout(self) -> _HudLayout:
+        """Fonts and positions of the HUD, measured once."""
+        if self._hud is None:
+            import cv2
+
+            font, scale = cv2.FONT_HERSHEY_SIMPLEX, self.size / 1100.0
+            thickness = max(1, round(self.size / 500))
+            small = scale * 0.85
+            (_, text_h), baseline = cv2.getTextSize("Ag", font, scale, thickness)
+            line_h = text_h + baseline + max(2, self.size // 150)
+            pad = max(4, self.size // 100)
+            dot = max(3, text_h // 2)
+            legend_items = (("dog", DOG), ("GCM", GCM_TRAIL), ("sheep", SHEEP_FILL), ("target", TARGET_FILL))
+            widths = [cv2.getTextSize(t, font, small, thickness)[0][0] for t, _ in legend_items]
+            # Width from the widest text the HUD can show, so the box does not jitter in videos.
+            steps = self.config.task.max_steps
+            widest = (f"step {steps}/{steps}", "reward +88.8  return -888.8")
+            width = max(
+                sum(2 * dot + pad // 2 + w + pad for w in widths) - pad,
+                *(cv2.getTextSize(t, font, scale, thickness)[0][0] for t in widest),
+            )
+            x1 = y1 = self.size - max(3, self.size // 120) - 4
+            x0, y0 = x1 - width - 2 * pad, y1 - 4 * line_h - pad
+            lines = [(x0 + pad, y0 + pad + text_h + i * line_h) for i in range(3)]
+            legend, x, y = [], x0 + pad, y0 + pad + text_h + 3 * line_h
+            for (text, colour), w in zip(legend_items, widths):
+                legend.append((text, colour, (x + dot, y - text_h // 2), (x + 2 * dot + pad // 2, y)))
+                x += 2 * dot + pad // 2 + w + pad
+            shade = np.empty((y1 - y0, x1 - x0, 3), dtype=np.uint8)
+            shade[:] = HUD_BOX
+            self._hud = _HudLayout(font, scale, small, thickness, dot, (x0, y0, x1, y1), shade, lines, legend)
+        return self._hud
 
     def _draw_hud(self, img: np.ndarray, env: Any) -> None:
         """Step, last reward, return, success and a colour legend in a translucent box at the
         bottom right, the corner a flock driven from the top right to the bottom left visits least."""
         import cv2
 
-        font = cv2.FONT_HERSHEY_SIMPLEX
-        font_scale = self.size / 1100.0
-        thickness = max(1, round(self.size / 500))
-        lines = [
+        hud = self._hud_layout()
+        x0, y0, x1, y1 = hud.box
+        roi = img[y0:y1, x0:x1]
+        cv2.addWeighted(roi, 0.4, hud.shade, 0.6, 0.0, dst=roi)
+        texts = (
             (f"step {env.step_count}/{self.config.task.max_steps}", HUD_TEXT),
             (f"reward {env.last_reward:+.1f}  return {env.episode_return:+.1f}", HUD_TEXT),
-            ("SUCCESS" if env.success else "herding...", SUCCESS if env.success else HUD_TEXT),
-        ]
-        legend = (("dog", DOG), ("GCM", GCM_TRAIL), ("sheep", SHEEP_FILL), ("target", TARGET_FILL))
-        (_, text_h), baseline = cv2.getTextSize("Ag", font, font_scale, thickness)
-        line_h = text_h + baseline + max(2, self.size // 150)
-        pad = max(4, self.size // 100)
-        dot = max(3, text_h // 2)
-        # Width from the widest text the HUD can show, so the box does not jitter in videos.
-        widest = (f"step {self.config.task.max_steps}/{self.config.task.max_steps}", "reward +88.8  return -888.8")
-        small = font_scale * 0.85
-        legend_width = sum(
-            2 * dot + pad // 2 + cv2.getTextSize(t, font, small, thickness)[0][0] + pad for t, _ in legend
-        ) - pad
-        width = max(legend_width, *(cv2.getTextSize(t, font, font_scale, thickness)[0][0] for t in widest))
-        x1 = y1 = self.size - max(3, self.size // 120) - 4
-        x0, y0 = x1 - width - 2 * pad, y1 - (len(lines) + 1) * line_h - pad
-        roi = img[y0:y1, x0:x1]
-        roi[:] = (roi * 0.4 + np.array(HUD_BOX) * 0.6).astype(np.uint8)
-        for i, (text, colour) in enumerate(lines):
-            y = y0 + pad + text_h + i * line_h
-            cv2.putText(img, text, (x0 + pad, y), font, font_scale, colour, thickness, cv2.LINE_AA)
-        x, y = x0 + pad, y0 + pad + text_h + len(lines) * line_h
-        for text, colour in legend:
-            cv2.circle(img, (x + dot, y - text_h // 2), dot, colour, -1, cv2.LINE_AA)
-            x += 2 * dot + pad // 2
-            cv2.putText(img, text, (x, y), font, small, HUD_TEXT, thickness, cv2.LINE_AA)
-            x += cv2.getTextSize(text, font, small, thickness)[0][0] + pad
+            ("SUCCESS", SUCCESS) if env.success else ("herding...", HUD_TEXT),
+        )
+        for (text, colour), origin in zip(texts, hud.lines):
+            cv2.putText(img, text, origin, hud.font, hud.scale, colour, hud.thickness, cv2.LINE_AA)
+        for text, colour, centre, origin in hud.legend:
+            cv2.circle(img, centre, hud.dot, colour, -1, cv2.LINE_AA)
+            cv2.putText(img, text, origin, hud.font, hud.small, HUD_TEXT, hud.thickness, cv2.LINE_AA)
 
     def draw(self, env: Any) -> np.ndarray:
         """Render the env's current state as a new ``(size, size, 3)`` uint8 RGB array."""
         import cv2
 
         target = np.asarray(env.target, dtype=np.float64)
-        img = self._background_for((float(target[0]), float(target[1]))).copy()
-        self._draw_trail(img, env.gcm_trail, GCM_TRAIL)
-        self._draw_trail(img, env.dog_trail, DOG_TRAIL)
-        self._draw_sheep(img, np.asarray(env.sheep_positions))
+        canvas = self._background_for((float(target[0]), float(target[1]))).copy()
+        self._draw_trail(canvas, env.gcm_trail, GCM_TRAIL)
+        self._draw_trail(canvas, env.dog_trail, DOG_TRAIL)
+        self._draw_sheep(canvas, np.asarray(env.sheep_positions))
 
         gcm = tuple(self._to_pixels(np.asarray(env.gcm)))
         arm = self._radius(1.6, minimum=4.0)
-        cv2.line(img, (gcm[0] - arm, gcm[1]), (gcm[0] + arm, gcm[1]), GCM, 2, cv2.LINE_AA, SHIFT)
-        cv2.line(img, (gcm[0], gcm[1] - arm), (gcm[0], gcm[1] + arm), GCM, 2, cv2.LINE_AA, SHIFT)
-        cv2.circle(img, gcm, arm // 2, GCM, 2, cv2.LINE_AA, SHIFT)
+        cv2.line(canvas, (gcm[0] - arm, gcm[1]), (gcm[0] + arm, gcm[1]), GCM, 2, cv2.LINE_AA, SHIFT)
+        cv2.line(canvas, (gcm[0], gcm[1] - arm), (gcm[0], gcm[1] + arm), GCM, 2, cv2.LINE_AA, SHIFT)
+        cv2.circle(canvas, gcm, arm // 2, GCM, 2, cv2.LINE_AA, SHIFT)
 
         dog = tuple(self._to_pixels(np.asarray(env.dog_position)))
         dog_radius = self._radius(self.config.dog.radius, minimum=self.size / 100)
-        cv2.circle(img, dog, dog_radius + (1 << SHIFT), (40, 10, 10), -1, cv2.LINE_AA, SHIFT)
-        cv2.circle(img, dog, dog_radius, DOG, -1, cv2.LINE_AA, SHIFT)
+        cv2.circle(canvas, dog, dog_radius + (1 << SHIFT), (40, 10, 10), -1, cv2.LINE_AA, SHIFT)
+        cv2.circle(canvas, dog, dog_radius, DOG, -1, cv2.LINE_AA, SHIFT)
 
-        self._draw_hud(img, env)
-        return img
+        m = self._margin
+        frame = np.ascontiguousarray(canvas[m : m + self.size, m : m + self.size])
+        self._draw_hud(frame, env)
+        return frame

@@ -91,11 +91,10 @@ class VideoRecorder:
         if exc_type is None:
             self.close()
             return
-        self._discard(exc)
+        self._discard(exc if exc is not None else exc_type())
 
-    def _discard(self, exc: BaseException | None) -> None:
+    def _discard(self, error: BaseException) -> None:
         """Close without keeping anything: unwinding with an exception makes atomic_path delete
         the temporary file."""
         self._closed = True
-        error = exc if exc is not None else RuntimeError("recording discarded")
         self._stack.__exit__(type(error), error, error.__traceback__)
