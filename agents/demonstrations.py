@@ -294,10 +294,10 @@ def summary(demos: Demonstrations) -> dict[str, float]:
 
 
 def cli_demos(args: argparse.Namespace) -> int:
-    """``shepherd-phys demos --episodes 20 --seed 0 --out PATH.npz [--policy strombom] [--preset open]``."""
-    from shepherd_phys.config import make_config
+    """``shepherd-phys demos --episodes 20 --seed 0 --out PATH.npz [--policy SPEC] [--sheep --preset --max-steps]``."""
+    from shepherd_phys.simulate import env_config_from_args
 
-    env_config = make_config(getattr(args, "preset", "open") or "open")
+    env_config = env_config_from_args(args)
     spec = getattr(args, "policy", "strombom") or "strombom"
     if spec == "strombom":
         policy = None

@@ -46,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demos", required=True, help="demonstrations .npz")
     p.add_argument("--out", required=True, help="checkpoint directory")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--epochs", type=int, default=None, help="training epochs (default: BCConfig's)")
+    p.add_argument("--lr", type=float, default=None, help="SGD learning rate (default: BCConfig's)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler="agents.bc:cli_train")
 
     p = train.add_parser("ddpg", help="DDPG on the env's hand-designed reward")
@@ -61,6 +64,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="checkpoint directory")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument("--pure", action="store_true", help="the paper's pure variant: no BC init, no warm start")
+    p.add_argument("--bc", default=None, metavar="DIR", help="start from this BC checkpoint instead of training one")
+    p.add_argument("--iterations", type=int, default=None, help="maximum IRL iterations (default: ALIRLConfig's)")
+    p.add_argument("--ddpg-steps", type=int, default=None, help="DDPG steps per iteration (default: ALIRLConfig's)")
+    p.add_argument("--mc-episodes", type=int, default=None, help="Monte-Carlo episodes per mu estimate")
+    p.add_argument("--log", default=None, metavar="PATH.json", help="write the per-iteration log here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler="agents.al_irl:cli_train")
 
     p = sub.add_parser("evaluate", help="evaluate a policy on test episodes (Table III columns)")

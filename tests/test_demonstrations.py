@@ -92,3 +92,16 @@ def test_pickled_file_is_refused(tmp_path) -> None:
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(ValueError):
         Demonstrations.load(tmp_path / "junk.npz")
+
+
+def test_record_from_the_heuristic_round_trips(tmp_path) -> None:
+    from agents.demonstrations import record_demonstrations
+    from shepherd_phys.config import make_config
+
+    config = make_config("open", n_sheep=3, max_steps=20)
+    demos = record_demonstrations(config, n_episodes=2, seed=7, progress=False)
+    assert demos.policy_name == "strombom" and list(demos.seeds) == [7, 8]
+    demos.save(tmp_path / "d.npz")
+    loaded = Demonstrations.load(tmp_path / "d.npz")
+    assert loaded.env_config() == config
+    np.testing.assert_array_equal(loaded.observations, demos.observations)

@@ -1,0 +1,400 @@
+"""Hybrid apprenticeship learning via IRL (the paper's Algorithm 1): K-means + RBF features,
+Abbeel-Ng projection, DDPG as the RL step.
+
+Loop: fit phi on the demonstration states; mu_E by Eq. 22; pi_0 = a uniformly random policy
+and mu_0 by Monte Carlo; theta = mu_E - mu_bar, t = ||mu_E - mu_bar|| (``agents.projection``).
+While t > epsilon and iterations remain: DDPG on R(s') = w . phi(s') with w = theta / ||theta||
+(scaling a reward does not change its optimal policy, and a unit-norm w keeps the critic's
+targets on one scale while t shrinks), estimate mu(pi_i) by Monte Carlo, project, log t.
+
+The returned policy is the iteration whose Monte-Carlo mu is closest to mu_E (Abbeel and
+Ng's "pick the policy nearest the expert", without the convex-mixture step).
+
+Absorbing goal: success terminates an episode. R = w . phi is positive on expert-like states,
+so with a plain terminal (no value after success) the agent would rather keep collecting
+reward than finish. We treat the goal as absorbing, as Eq. 21 does (the sum runs to infinity
+and the flock stays at the target): the terminal transition earns R(s_T) / (1 - gamma), the
+discounted value of staying in s_T forever, and ``agents.feature_expectations`` adds the
+same tail to every successful episode's mu. theta . mu is then exactly the value DDPG maximises.
+
+Defaults (chosen to reach the demonstrator's performance within a few minutes on 2 cores):
+``bc_init=True`` (the actor starts from behavioural cloning, the demonstrator's own policy
+class), ``warm_start=True`` (one DDPG agent carries its actor, critic and replay memory from
+iteration to iteration; only the reward changes, recomputed from stored states), a critic
+warm-up with the actor frozen at the start of every iteration (a fresh critic's gradients
+would otherwise wreck the BC actor), and little exploration (epsilon 0.1, Gaussian noise 0.1)
+so the data stay near the expert's states where phi is informative. The pure variant of the
+paper (random actor, fresh DDPG each iteration, paper epsilon schedule) is
+``ALIRLConfig.pure()`` (``--pure`` on the CLI).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.bc import BCConfig
+from agents.ddpg import DDPG, DDPGConfig
+from agents.demonstrations import Demonstrations
+from agents.feature_expectations import feature_expectations, policy_feature_expectations
+from agents.features import RBFFeatureMap
+from agents.projection import projection_init, projection_step
+from agents.rewards import LinearFeatureReward, RewardFunction
+
+
+def _default_ddpg() -> DDPGConfig:
+    return DDPGConfig(
+        learning_starts=500, epsilon_start=0.1, epsilon_decay=0.99, epsilon_min=0.02, noise_std=0.1,
+        critic_lr=1e-3, seed=100_000,
+    )
+
+
+@dataclass
+class ALIRLConfig:
+    """Hyperparameters of hybrid AL-IRL (paper values where it gives them)."""
+
+    k: int = 100
+    """Number of K-means centres / RBF features (paper: 100)."""
+    kmeans_n_init: int = 3
+    """K-means restarts (scikit-learn ``n_init``); small for speed."""
+    gamma: float = 0.99
+    """Discount of feature expectations and of DDPG (paper: 0.99)."""
+    epsilon: float = 2.0
+    """Stop threshold on t = ||mu_E - mu_bar|| (paper: 2)."""
+    max_iterations: int = 4
+    """Maximum number of IRL iterations (DDPG runs) after pi_0."""
+    ddpg_steps: int = 40_000
+    """DDPG env steps per iteration."""
+    critic_warmup_steps: int = 8_000
+    """Env steps at the start of each iteration during which only the critic learns."""
+    mc_episodes: int = 10
+    """Monte-Carlo rollouts per estimate of mu(pi); the same seeds every iteration."""
+    absorbing_goal: bool = True
+    """Treat success as an absorbing state in mu and in the DDPG reward (module docstring)."""
+    normalise_theta: bool = True
+    """Train DDPG on (theta / ||theta||) . phi instead of theta . phi (same optimal policy)."""
+    bc_init: bool = True
+    """Initialise the actor from behavioural cloning on the demonstrations."""
+    warm_start: bool = True
+    """Carry the DDPG agent (actor, critic, replay) over iterations; else a fresh agent each time."""
+    restart_from_best: bool = True
+    """With warm start: if the last iteration's policy is not the closest to mu_E so far, reset the
+    actor to the closest one (keeping critic and replay), so one unstable DDPG run does not compound."""
+    bc: BCConfig = field(default_factory=BCConfig)
+    """BC settings used when ``bc_init`` and no BC actor is passed in."""
+    ddpg: DDPGConfig = field(default_factory=_default_ddpg)
+    """DDPG settings; its ``seed`` (episode seeds seed, seed+1, ...) is disjoint from demo/test seeds."""
+    seed: int = 0
+    """Seed of K-means."""
+    mc_seed: int = 20_000
+    """First seed of the Monte-Carlo rollouts (disjoint from demos 0.. and tests 5000..)."""
+
+    @classmethod
+    def pure(cls, **overrides: Any) -> ALIRLConfig:
+        """The paper's variant: random initial actor, a fresh DDPG per iteration, epsilon from 1."""
+        ddpg = DDPGConfig(seed=100_000, critic_lr=1e-3)
+        return cls(**{"bc_init": False, "warm_start": False, "restart_from_best": False, "critic_warmup_steps": 0,
+                      "ddpg": ddpg, **overrides})
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["ddpg"] = self.ddpg.to_dict()
+        d["bc"]["hidden"] = list(self.bc.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ALIRLConfig:
+        d = dict(d)
+        ddpg = DDPGConfig.from_dict(d.pop("ddpg"))
+        bc = dict(d.pop("bc"))
+        bc["hidden"] = tuple(bc["hidden"])
+        return cls(**d, ddpg=ddpg, bc=BCConfig(**bc))
+
+
+class AbsorbingGoalReward:
+    """``base`` reward, with a transition into the goal paid R(s') / (1 - gamma) (absorbing goal).
+
+    The goal test is the env's success test on the observation: ||GCM - target|| (obs[4:6])
+    below the success radius.
+    """
+
+    def __init__(self, base: RewardFunction, gamma: float, success_radius: float) -> None:
+        self.base, self.gamma, self.success_radius = base, float(gamma), float(success_radius)
+
+    def __call__(self, obs: np.ndarray, next_obs: np.ndarray, env_reward: np.ndarray) -> np.ndarray:
+        r = np.asarray(self.base(obs, next_obs, env_reward), dtype=np.float32)
+        goal = np.hypot(next_obs[:, 4], next_obs[:, 5]) < self.success_radius
+        return np.where(goal, r / (1.0 - self.gamma), r).astype(np.float32)
+
+
+@dataclass
+class ALIRLResult:
+    """Outcome of ``train_al_irl``; index 0 of ``mus`` / ``stats`` is the random policy pi_0."""
+
+    t: list[float]
+    """t^(1), t^(2), ...: ||mu_E - mu_bar|| after pi_0 and after each iteration."""
+    thetas: np.ndarray
+    """(len(t), K) reward weights theta^(i) (unnormalised)."""
+    mus: np.ndarray
+    """(n_iterations + 1, K) Monte-Carlo mu of pi_0, pi_1, ..."""
+    mu_expert: np.ndarray
+    """(K,) mu_E."""
+    distances: list[float]
+    """||mu_E - mu(pi_i)|| per policy."""
+    stats: list[dict[str, Any]]
+    """Per policy: Monte-Carlo success rate, mean steps, reward per action, DDPG seconds."""
+    chosen: int
+    """Index (>= 1) of the returned policy: the one whose mu is closest to mu_E."""
+    feature_map: RBFFeatureMap
+    actor: Any
+    """The chosen policy's ``agents.networks.Actor``."""
+    wall_time: float
+
+    def policy(self):
+        from agents.networks import ActorPolicy
+
+        return ActorPolicy(self.actor, name="al-irl")
+
+
+@dataclass
+class _State:
+    """Everything needed to continue the loop (saved after every iteration)."""
+
+    mus: list[np.ndarray]
+    thetas: list[np.ndarray]
+    t: list[float]
+    mu_bar: np.ndarray
+    stats: list[dict[str, Any]]
+    best_actor: dict | None = None
+    agent_state: dict[str, dict] | None = None
+    wall_time: float = 0.0
+
+    @property
+    def distances(self) -> list[float]:
+        return [float(s["distance"]) for s in self.stats]
+
+    @property
+    def chosen(self) -> int:
+        d = self.distances[1:]
+        return 1 + int(np.argmin(d)) if d else 0
+
+
+def _mc_stats(mu: np.ndarray, mu_expert: np.ndarray, episodes: list) -> dict[str, Any]:
+    return {
+        "distance": float(np.linalg.norm(mu_expert - mu)),
+        "success_rate": float(np.mean([e.success for e in episodes])),
+        "mean_steps": float(np.mean([e.steps for e in episodes])),
+        "reward_per_action": float(np.mean([e.reward_per_action for e in episodes])),
+    }
+
+
+def _save(out_dir: Path, cfg: ALIRLConfig, env_config: Any, fmap: RBFFeatureMap, mu_expert: np.ndarray,
+          state: _State, network: dict) -> None:
+    from agents.checkpoint import save_checkpoint
+
+    meta = {
+        "env_config": env_config.to_dict(),
+        "network": network,
+        "config": cfg.to_dict(),
+        "selection": "chosen = the iteration whose Monte-Carlo mu is closest to mu_E",
+        "chosen_index": state.chosen,
+        "t_history": state.t,
+        "history": state.stats,
+        "wall_time": state.wall_time,
+    }
+    tensors = {"actor": state.best_actor} if state.best_actor is not None else {}
+    for name, sd in (state.agent_state or {}).items():
+        tensors[f"last_{name}"] = sd
+    arrays = {
+        "features": fmap.to_arrays(),
+        "irl": {
+            "mu_expert": mu_expert,
+            "mus": np.stack(state.mus),
+            "thetas": np.stack(state.thetas),
+            "t_history": np.array(state.t),
+            "mu_bar": state.mu_bar,
+        },
+    }
+    save_checkpoint(out_dir, "al-irl", meta, tensors, arrays)
+
+
+def _load_state(out_dir: Path, cfg: ALIRLConfig) -> tuple[_State, RBFFeatureMap] | None:
+    from agents.checkpoint import has_checkpoint, load_checkpoint
+
+    if not has_checkpoint(out_dir):
+        return None
+    ckpt = load_checkpoint(out_dir, expected_kind="al-irl")
+    saved, wanted = dict(ckpt.meta.get("config") or {}), json.loads(json.dumps(cfg.to_dict()))
+    saved.pop("max_iterations", None), wanted.pop("max_iterations")  # a run may be extended
+    if saved != wanted:
+        raise ValueError(f"{out_dir}: holds an AL-IRL run with a different config; use another --out")
+    irl = ckpt.arrays["irl"]
+    agent_state = {k[len("last_"):]: v for k, v in ckpt.tensors.items() if k.startswith("last_")} or None
+    state = _State(
+        mus=list(irl["mus"]), thetas=list(irl["thetas"]), t=[float(v) for v in irl["t_history"]],
+        mu_bar=irl["mu_bar"], stats=list(ckpt.meta["history"]), best_actor=ckpt.tensors.get("actor"),
+        agent_state=agent_state, wall_time=float(ckpt.meta["wall_time"]),
+    )
+    return state, RBFFeatureMap.from_arrays(ckpt.arrays["features"])
+
+
+def _new_agent(env_config: Any, cfg: ALIRLConfig, iteration: int, actor_init: dict | None) -> DDPG:
+    seed = cfg.ddpg.seed + (0 if cfg.warm_start else 1_000 * iteration)
+    return DDPG(env_config, dataclasses.replace(cfg.ddpg, seed=seed), actor_init=actor_init)
+
+
+def _agent_state(agent: DDPG) -> dict[str, dict]:
+    return {name: {k: v.clone() for k, v in getattr(agent, name).module.state_dict().items()}
+            for name in ("actor", "critic", "actor_target", "critic_target")}
+
+
+def _learn(agent: DDPG, cfg: ALIRLConfig, progress: bool) -> None:
+    """``cfg.ddpg_steps`` steps, the first ``critic_warmup_steps`` with the actor's learning rate at 0."""
+    warmup = min(cfg.critic_warmup_steps, cfg.ddpg_steps)
+    if warmup:
+        agent.actor_opt.lr = 0.0
+        agent.learn(warmup, progress=progress)
+        agent.actor_opt.lr = cfg.ddpg.actor_lr
+    agent.learn(cfg.ddpg_steps - warmup, progress=progress)
+
+
+def train_al_irl(
+    demos: Demonstrations,
+    cfg: ALIRLConfig = ALIRLConfig(),
+    out_dir: str | Path | None = None,
+    progress: bool = True,
+    bc_actor: dict | None = None,
+    log_path: str | Path | None = None,
+) -> ALIRLResult:
+    """Run Algorithm 1 on ``demos``; checkpoint (kind "al-irl") into ``out_dir`` after every iteration.
+
+    An existing checkpoint in ``out_dir`` with the same config is resumed (the DDPG replay
+    memory is not saved, so a resumed warm start refills it). ``bc_actor``: a BC actor
+    state_dict to start from (else one is trained when ``cfg.bc_init``). ``log_path``: also
+    write the per-iteration log there as JSON. Returns the policy whose mu is closest to mu_E.
+    """
+    from agents.bc import train_bc
+    from agents.networks import Actor
+    from shepherd_phys.policies import RandomPolicy
+
+    t_start = time.perf_counter()
+    env_config = demos.env_config()
+    out_dir = Path(out_dir) if out_dir is not None else None
+    loaded = _load_state(out_dir, cfg) if out_dir is not None else None
+    if loaded is None:
+        fmap = RBFFeatureMap.fit(demos.observations, k=cfg.k, seed=cfg.seed, n_init=cfg.kmeans_n_init)
+    else:
+        fmap = loaded[1]
+    mu_expert = feature_expectations(fmap, demos.episodes(), cfg.gamma, cfg.absorbing_goal)
+
+    def estimate(policy) -> tuple[np.ndarray, dict[str, Any]]:
+        mu, episodes = policy_feature_expectations(
+            env_config, policy, fmap, cfg.mc_episodes, cfg.mc_seed, cfg.gamma, cfg.absorbing_goal, progress
+        )
+        return mu, _mc_stats(mu, mu_expert, episodes)
+
+    def report(state: _State) -> None:
+        i = len(state.stats) - 1
+        s = state.stats[-1]
+        print(f"al-irl iteration {i}: t = {state.t[-1]:.3f}, ||mu_E - mu|| = {s['distance']:.3f}, "
+              f"MC success {s['success_rate']:.0%}, steps {s['mean_steps']:.1f}, "
+              f"reward/action {s['reward_per_action']:.3f}", flush=True)
+        if out_dir is not None:
+            _save(out_dir, cfg, env_config, fmap, mu_expert, state, network)
+        if log_path is not None:
+            from shepherd_phys.fileio import write_json_atomic
+
+            write_json_atomic(log_path, {"t": state.t, "history": state.stats, "chosen_index": state.chosen,
+                                         "selection": "closest mu to mu_E"})
+
+    network = Actor(6, 2, cfg.ddpg.hidden, cfg.ddpg.obs_scale).network_spec()
+    if loaded is None:
+        mu0, stats0 = estimate(RandomPolicy())  # Algorithm 1, step 1
+        mu_bar, theta, t = projection_init(mu_expert, mu0)
+        state = _State(mus=[mu0], thetas=[theta], t=[t], mu_bar=mu_bar, stats=[stats0])
+        report(state)
+    else:
+        state = loaded[0]
+
+    if cfg.bc_init and bc_actor is None:
+        bc_actor = train_bc(demos, cfg.bc, progress=progress).actor.state_dict()
+    init = bc_actor if cfg.bc_init else None
+    agent: DDPG | None = None
+    base_time = state.wall_time  # seconds spent by an interrupted run being resumed (0 for a new one)
+    while state.t[-1] > cfg.epsilon and len(state.stats) <= cfg.max_iterations:
+        i = len(state.stats)
+        if agent is None or not cfg.warm_start:
+            resume = cfg.warm_start and state.agent_state is not None
+            agent = _new_agent(env_config, cfg, i, state.agent_state["actor"] if resume else init)
+            if resume:
+                for name, sd in state.agent_state.items():
+                    getattr(agent, name).module.load_state_dict(sd)
+        elif cfg.restart_from_best and state.chosen != i - 1:
+            for name in ("actor", "actor_target"):  # the last DDPG run drifted away: resume from the best
+                getattr(agent, name).module.load_state_dict(state.best_actor)
+        theta = state.thetas[-1]
+        w = theta / np.linalg.norm(theta) if cfg.normalise_theta else theta
+        reward: RewardFunction = LinearFeatureReward(fmap, w)
+        if cfg.absorbing_goal:
+            reward = AbsorbingGoalReward(reward, cfg.gamma, env_config.task.success_radius)
+        agent.reward_fn = reward
+        t0 = time.perf_counter()
+        _learn(agent, cfg, progress)
+        policy = agent.policy("al-irl")
+        mu, stats = estimate(policy)
+        stats["ddpg_seconds"] = time.perf_counter() - t0
+        mu_bar, theta, t = projection_step(mu_expert, state.mu_bar, mu)
+        state.mus.append(mu)
+        state.thetas.append(theta)
+        state.t.append(t)
+        state.mu_bar = mu_bar
+        state.stats.append(stats)
+        if state.chosen == i:
+            state.best_actor = {k: v.clone() for k, v in policy.actor.state_dict().items()}
+        state.agent_state = _agent_state(agent)
+        state.wall_time = base_time + time.perf_counter() - t_start
+        report(state)
+
+    if state.best_actor is None:
+        raise RuntimeError("AL-IRL stopped before training any policy (t <= epsilon already for pi_0?)")
+    actor = Actor(6, 2, cfg.ddpg.hidden, cfg.ddpg.obs_scale)
+    actor.load_state_dict(state.best_actor)
+    actor.eval()
+    wall = base_time + time.perf_counter() - t_start
+    print(f"al-irl: chose iteration {state.chosen} (mu closest to mu_E, distance "
+          f"{state.distances[state.chosen]:.3f}); t = {[round(v, 3) for v in state.t]}; {wall:.0f}s", flush=True)
+    return ALIRLResult(
+        t=state.t, thetas=np.stack(state.thetas), mus=np.stack(state.mus), mu_expert=mu_expert,
+        distances=state.distances, stats=state.stats, chosen=state.chosen, feature_map=fmap, actor=actor,
+        wall_time=wall,
+    )
+
+
+def cli_train(args: argparse.Namespace) -> int:
+    """``shepherd-phys train al-irl --demos PATH --out DIR [--seed S] [--resume] [--pure] [--bc DIR]
+    [--iterations N] [--ddpg-steps N] [--mc-episodes N] [--log PATH.json]``."""
+    from agents.bc import load_bc_actor_state
+    from agents.checkpoint import has_checkpoint
+
+    out = Path(args.out)
+    if has_checkpoint(out) and not getattr(args, "resume", False):
+        raise ValueError(f"{out} already holds a checkpoint; pass --resume to continue it or choose another --out")
+    overrides: dict[str, Any] = {"seed": args.seed}
+    for flag, name in (("iterations", "max_iterations"), ("ddpg_steps", "ddpg_steps"), ("mc_episodes", "mc_episodes")):
+        if getattr(args, flag, None) is not None:
+            overrides[name] = getattr(args, flag)
+    cfg = ALIRLConfig.pure(**overrides) if getattr(args, "pure", False) else ALIRLConfig(**overrides)
+    bc_dir = getattr(args, "bc", None)
+    bc_actor = load_bc_actor_state(bc_dir) if bc_dir and cfg.bc_init else None
+    demos = Demonstrations.load(args.demos)
+    result = train_al_irl(demos, cfg, out, progress=not getattr(args, "no_progress", False), bc_actor=bc_actor,
+                          log_path=getattr(args, "log", None))
+    print(f"al-irl: saved to {out} (chosen iteration {result.chosen}, {result.wall_time:.0f}s)")
+    return 0
