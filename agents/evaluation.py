@@ -77,21 +77,17 @@ class EvalResult:
         return float(self.successes.mean())
 
     def summary(self) -> dict[str, Any]:
-        """The Table III numbers plus the per-episode values, JSON-able."""
-        steps, rpa = self.steps, self.reward_per_action
+        """The Table III numbers (``shepherd_phys.simulate.summarise``) plus per-episode values, JSON-able."""
+        from shepherd_phys.simulate import summarise
+
         return {
             "policy": self.policy,
-            "episodes": len(self.episodes),
             "first_seed": int(self.seeds[0]),
-            "success_rate": self.success_rate,
-            "mean_steps": float(steps.mean()),
-            "std_steps": float(steps.std()),
-            "reward_per_action": float(rpa.mean()),
-            "std_reward_per_action": float(rpa.std()),
+            **summarise(list(self.episodes)),
             "per_episode": {
                 "seeds": self.seeds.tolist(),
-                "steps": steps.tolist(),
-                "reward_per_action": rpa.tolist(),
+                "steps": self.steps.tolist(),
+                "reward_per_action": self.reward_per_action.tolist(),
                 "success": self.successes.tolist(),
             },
         }
@@ -140,7 +136,7 @@ def evaluate(
             if i == 0 and video is not None:
                 from shepherd_phys.video import VideoRecorder
 
-                with VideoRecorder(video) as recorder:
+                with VideoRecorder(video, fps=env.metadata["render_fps"]) as recorder:
                     results.append(run_episode(env, policy, seed, frame_sink=recorder.add))
             else:
                 results.append(run_episode(env, policy, seed + i))
@@ -153,12 +149,12 @@ def cli_evaluate(args: argparse.Namespace) -> int:
     """``shepherd-phys evaluate``: print Table III's columns for one policy (or one JSON object)."""
     from agents.policies import load_policy, policy_env_config
 
-    env_config = policy_env_config(args.policy, preset=getattr(args, "preset", "open"))
+    env_config = policy_env_config(args.policy, preset=args.preset, n_sheep=args.sheep, max_steps=args.max_steps)
     policy = load_policy(args.policy, env_config)
     result = evaluate(policy, env_config, episodes=args.episodes, seed=args.seed,
                       progress=not getattr(args, "no_progress", False),
                       video=args.video)
-    summary = result.summary()
+    summary = {"spec": args.policy, **result.summary()}
     if args.json:
         json.dump(summary, sys.stdout)
         sys.stdout.write("\n")

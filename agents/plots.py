@@ -61,22 +61,26 @@ def plot_bc_loss(losses: Mapping[str, Sequence[float]], path: str | os.PathLike[
         ax.plot(np.arange(1, len(values) + 1), values, label=name)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("mean squared error")
-    ax.set_yscale("log")
     ax.set_title("Behavioural cloning (DNN) training loss")
     ax.grid(True, alpha=0.3)
     ax.legend()
     return _save(fig, path)
 
 
-def plot_t_curve(t_values: Sequence[float], path: str | os.PathLike[str], epsilon: float = 2.0) -> Path:
-    """Fig. 3: t = ||mu_E - mu_bar|| per AL-IRL iteration, with the stop threshold epsilon."""
+def plot_t_curve(t_values: Sequence[float], path: str | os.PathLike[str], epsilon: float = 2.0,
+                 chosen: int | None = None) -> Path:
+    """Fig. 3: t = ||mu_E - mu_bar|| per AL-IRL iteration (0: the random initial policy pi_0),
+    with the stop threshold epsilon and, if given, the iteration whose policy was returned."""
     t = np.asarray(t_values, dtype=np.float64)
     fig = _figure(6, 4)
     ax = fig.add_subplot()
-    iterations = np.arange(1, len(t) + 1)
+    iterations = np.arange(len(t))
     ax.plot(iterations, t, marker="o", label="t")
     ax.axhline(epsilon, color="grey", linestyle="--", label=f"ε = {epsilon:g}")
-    ax.set_xlabel("AL-IRL iteration")
+    if chosen is not None:
+        ax.plot(chosen, t[chosen], marker="*", markersize=14, color="tab:orange", linestyle="none",
+                label=f"returned policy (iteration {chosen})")
+    ax.set_xlabel("AL-IRL iteration (0: random initial policy π₀)")
     ax.set_ylabel("t = ‖μ_E − μ̄‖")
     ax.set_xticks(iterations)
     ax.set_ylim(bottom=0)

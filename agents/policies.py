@@ -63,15 +63,23 @@ def _checkpoint_policy(kind: str, directory: Path) -> Policy:
     return ActorPolicy(actor, name=kind)
 
 
-def policy_env_config(spec: str, preset: str = "open") -> ShepherdConfig:
-    """The world to evaluate a spec in: a checkpoint's own env config, else ``make_config(preset)``."""
+def policy_env_config(spec: str, preset: str | None = None, n_sheep: int | None = None,
+                      max_steps: int | None = None) -> ShepherdConfig:
+    """The world to evaluate a spec in.
+
+    Base: the checkpoint's own env config for a checkpoint spec (unless ``preset`` is given),
+    else ``make_config(preset or "open")``; then ``n_sheep`` / ``max_steps`` if given.
+    """
     from shepherd_phys.config import ShepherdConfig, make_config
 
     kind, directory = parse_spec(spec)
-    if directory is None:
-        return make_config(preset)
-    from agents.checkpoint import load_checkpoint
+    if directory is None or preset is not None:
+        config = make_config(preset or "open")
+    else:
+        from agents.checkpoint import load_checkpoint
 
-    if not directory.is_dir():
-        raise ValueError(f"{directory}: no such checkpoint directory")
-    return ShepherdConfig.from_dict(load_checkpoint(directory, expected_kind=kind).meta["env_config"])
+        if not directory.is_dir():
+            raise ValueError(f"{directory}: no such checkpoint directory")
+        config = ShepherdConfig.from_dict(load_checkpoint(directory, expected_kind=kind).meta["env_config"])
+    overrides = {k: v for k, v in (("n_sheep", n_sheep), ("max_steps", max_steps)) if v is not None}
+    return config.replace(**overrides) if overrides else config

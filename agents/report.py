@@ -35,10 +35,12 @@ def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
     checks.append(("AL-IRL reward per action ≥ demonstrator's",
                    ours["reward_per_action"] >= demo["reward_per_action"],
                    f"{ours['reward_per_action']:.3f} vs {demo['reward_per_action']:.3f}"))
-    t = results["al_irl"]["t"]
+    t, eps = results["al_irl"]["t"], results["al_irl"]["epsilon"]
     if len(t) >= 2:
         checks.append(("t falls over the AL-IRL iterations", min(t[1:]) < t[0],
                        " → ".join(f"{x:.2f}" for x in t)))
+    checks.append((f"t reaches ε = {eps:g} (the paper: just above 2 after ~5 iterations)", min(t) <= eps,
+                   f"smallest t {min(t):.2f}"))
     return checks
 
 
@@ -62,8 +64,9 @@ def render_report(results: dict[str, Any]) -> str:
         f"{env['task']['success_radius']:g}, at most {env['task']['max_steps']} steps per episode.",
         f"Demonstrations: {demos['episodes']} episodes, {demos['samples']} (state, action) samples from "
         f"`{demos['policy']}` ({demos['source']}).",
-        f"Test: {test['episodes']} episodes per setup on seeds {seeds} (demonstrations use seeds from "
-        f"{demos['first_seed']}, AL-IRL's Monte-Carlo estimates their own seeds; all disjoint).",
+        f"Test: {test['episodes']} episodes per setup on seeds {seeds}, disjoint from the demonstrations' "
+        f"(from {demos['first_seed']}) and from AL-IRL's Monte-Carlo seeds "
+        f"({al['mc_seeds'][0]}..{al['mc_seeds'][1]}).",
         "",
         "## Table III",
         "",
@@ -91,9 +94,11 @@ def render_report(results: dict[str, Any]) -> str:
         f"- DDPG baseline (env reward): {results['ddpg']['summary']}",
         f"- AL-IRL: {al['summary']}",
         "",
-        "| AL-IRL iteration | t = ‖μ_E − μ̄‖ |",
-        "|---|---|",
-        *(f"| {i} | {t:.3f} |" for i, t in enumerate(al["t"], start=1)),
+        "| AL-IRL iteration | t = ‖μ_E − μ̄‖ | ‖μ_E − μ(π_i)‖ | Monte-Carlo success | Monte-Carlo steps |",
+        "|---|---|---|---|---|",
+        *(f"| {i}{' (random π₀)' if i == 0 else ''}{' ← returned' if i == al['chosen'] else ''} | {t:.3f} "
+          f"| {h['distance']:.3f} | {100 * h['success_rate']:.0f} % | {h['mean_steps']:.1f} |"
+          for i, (t, h) in enumerate(zip(al["t"], al["history"]))),
         "",
         "## Figures",
         "",
