@@ -4,7 +4,7 @@ Strömbom update (no physics) measured in the same run.
     python benchmarks/bench_sim.py [--sizes 10 100 1000] [--seconds 3] [--json]
 
 Targets (issue 2): N = 10 at >= 15,000 env steps/s on one core; N = 1000 under 10 ms per
-step; cost growing no faster than N log N. The process pins itself to one core.
+step; cost growing no faster than N log N. Everything runs in one thread (one core).
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 
 import numpy as np
@@ -68,8 +67,6 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     rows = []
     for n in args.sizes:
         env_sps, pure_sps = env_rate(n, args.seconds), pure_rate(n, args.seconds)

@@ -39,7 +39,7 @@ def observation(sheep: np.ndarray, dog: complex, target: complex) -> np.ndarray:
     ``sheep`` are complex positions (N,); the furthest sheep is the one furthest from the GCM.
     """
     gcm, far, _ = furthest_from_centre(sheep)
-    return as_xy(np.array((dog - gcm, dog - sheep[far], gcm - target))).astype(np.float32).ravel()
+    return np.array((dog - gcm, dog - sheep[far], gcm - target), dtype=np.complex64).view(np.float32)
 
 
 def progress_reward(distance: float, previous: float, success_radius: float) -> float:
@@ -184,16 +184,16 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
         contacts = self._world.step(as_xy(velocities))
         self._set_positions(self._world.positions())
         self.step_count += 1
-        gcm = self.gcm
-        distance = float(np.hypot(gcm[0] - self.target[0], gcm[1] - self.target[1]))
+        gcm = complex(self._z[:n].sum()) / n
+        distance = abs(gcm - self._target_z)
         reward = progress_reward(distance, self._distance, self.config.task.success_radius)
         self._distance = distance
         self.success = distance < self.config.task.success_radius
         truncated = not self.success and self.step_count >= self.config.task.max_steps
         self.last_reward = reward
         self.episode_return += reward
-        self.dog_trail.append(self._pos[self._n].copy())
-        self.gcm_trail.append(gcm)
+        self.dog_trail.append(self._pos[n].copy())
+        self.gcm_trail.append(np.array((gcm.real, gcm.imag)))
         return self._observation(), reward, self.success, truncated, self._info(contacts)
 
     def render(self) -> np.ndarray | None:
@@ -213,13 +213,14 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _dog_velocity(self, action: np.ndarray) -> complex:
         """The action as the dog's velocity: refused if malformed, scaled to norm <= 1."""
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (2,):
-            raise ValueError(f"action must have shape (2,), got {a.shape}")
-        if not (math.isfinite(a[0]) and math.isfinite(a[1])):
-            raise ValueError(f"action must be finite, got {a.tolist()}")
-        scale = max(abs(a[0]), abs(a[1]))  # rescale first so huge actions cannot overflow the norm
-        v = complex(a[0], a[1]) / scale if scale > 1.0 else complex(a[0], a[1])
+        shape = np.shape(action)
+        if shape != (2,):
+            raise ValueError(f"action must have shape (2,), got {shape}")
+        x, y = (float(c) for c in action)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"action must be finite, got {[x, y]}")
+        scale = max(abs(x), abs(y), 1.0)  # rescale first so huge actions cannot overflow the norm
+        v = complex(x / scale, y / scale)
         return v * (self.config.dog.speed / max(abs(v), 1.0))
 
     def _observation(self) -> np.ndarray:
