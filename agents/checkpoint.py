@@ -69,6 +69,7 @@ def save_checkpoint(
         shutil.rmtree(old)  # leftover of a save that completed its renames
     tmp = Path(tempfile.mkdtemp(prefix=f".{directory.name}.tmp-", dir=directory.parent))
     try:
+        tmp.chmod(0o755)  # mkdtemp's 0700 would make the checkpoint private to its writer
         for name, state in tensors.items():
             torch.save(state, tmp / f"{name}.pt")
         for name, group in arrays.items():
@@ -99,7 +100,10 @@ def _load_state(path: Path) -> dict[str, Any]:
     except FileNotFoundError:
         raise ValueError(f"{path}: listed in checkpoint.json but missing") from None
     except (pickle.UnpicklingError, RuntimeError, EOFError, OSError) as exc:
-        raise ValueError(f"{path}: not a plain torch state_dict (refusing pickled or malformed data): {exc}") from exc
+        # keep torch's reason, not its advice to retry with weights_only=False
+        detail = str(exc).partition("WeightsUnpickler error:")[2].strip().split("\n")[0].split(". ")[0]
+        reason = detail or type(exc).__name__
+        raise ValueError(f"{path}: not a plain torch state_dict, refusing to unpickle it ({reason})") from exc
     if not isinstance(state, dict):
         raise ValueError(f"{path}: expected a state_dict (dict), got {type(state).__name__}")
     return state

@@ -77,6 +77,69 @@ class Critic(nn.Module):
         return self.net(torch.cat((obs * self.obs_scale, action), dim=1))
 
 
+def flatten_parameters(module: nn.Module) -> tuple[torch.Tensor, torch.Tensor, list[torch.Tensor]]:
+    """Move ``module``'s parameters into one flat buffer; returns (params, grads, grad views).
+
+    Afterwards every parameter is a view of ``params``, so Adam and the soft target update are
+    one or a few tensor ops each. ``grads`` is a zeroed buffer of the same size and the grad
+    views (one per parameter, in ``module.parameters()`` order) are where ``MLPKernel``
+    writes gradients. Parameters stop requiring autograd.
+    """
+    params = list(module.parameters())
+    flat = torch.cat([p.detach().reshape(-1) for p in params])
+    grads = torch.zeros_like(flat)
+    grad_views, offset = [], 0
+    for p in params:
+        n = p.numel()
+        p.requires_grad_(False)
+        p.data = flat[offset : offset + n].view_as(p)
+        grad_views.append(grads[offset : offset + n].view_as(p))
+        offset += n
+    return flat, grads, grad_views
+
+
+class MLPKernel:
+    """Forward pass and hand-written backward pass of a Linear/ReLU ``nn.Sequential``.
+
+    DDPG's update on 64 x 8 inputs is dominated by per-op and autograd overhead, not
+    arithmetic; computing the chain rule explicitly (z = x W^T + b, relu) with in-place torch
+    ops makes it several times faster. ``tests/test_ddpg.py`` checks it against autograd.
+    """
+
+    def __init__(self, seq: nn.Sequential, grad_views: list[torch.Tensor] | None = None) -> None:
+        linears = [m for m in seq if isinstance(m, nn.Linear)]
+        self.weights = [m.weight for m in linears]
+        self.biases = [m.bias for m in linears]
+        views = grad_views or []
+        self.weight_grads, self.bias_grads = views[0::2], views[1::2]
+
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """All activations ``[x, h1, ..., out]``; hidden ones are post-ReLU, ``out`` is linear."""
+        acts = [x]
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.addmm(b, x, w.t())
+            if i < last:
+                x.relu_()
+            acts.append(x)
+        return acts
+
+    def backward(self, acts: list[torch.Tensor], grad_out: torch.Tensor, param_grads: bool) -> torch.Tensor:
+        """Back-propagate dL/d(out); write parameter gradients if ``param_grads``.
+
+        Returns dL/d(input) (needed to push the critic's action gradient into the actor).
+        """
+        g = grad_out
+        for i in reversed(range(len(self.weights))):
+            if param_grads:
+                torch.mm(g.t(), acts[i], out=self.weight_grads[i])
+                torch.sum(g, dim=0, out=self.bias_grads[i])
+            g = torch.mm(g, self.weights[i])
+            if i > 0:  # ReLU backward: pass the gradient where the unit was active
+                g = torch.ops.aten.threshold_backward(g, acts[i], 0.0)
+        return g
+
+
 class NumpyActor:
     """The actor's forward pass for a single observation in numpy (float32).
 

@@ -45,7 +45,9 @@ class ReplayMemory:
     def __len__(self) -> int:
         return self.size
 
-    def add(self, obs: np.ndarray, action: np.ndarray, env_reward: float, next_obs: np.ndarray, terminated: bool) -> None:
+    def add(
+        self, obs: np.ndarray, action: np.ndarray, env_reward: float, next_obs: np.ndarray, terminated: bool
+    ) -> None:
         """Store one transition; ``terminated`` only for true terminal states, never time limits."""
         i = self.pos
         self.obs[i] = obs
@@ -56,7 +58,7 @@ class ReplayMemory:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, reward_fn: RewardFunction) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def sample(self, reward_fn: RewardFunction) -> tuple[torch.Tensor, ...]:
         """Uniform minibatch ``(obs, actions, rewards, next_obs, terminated)`` as float32 tensors."""
         idx = self.rng.integers(0, self.size, size=self.batch_size)
         b = self._batch
