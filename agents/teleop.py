@@ -103,13 +103,6 @@ def key_direction(held: Iterable[str]) -> np.ndarray | None:
     return total / norm if norm > 0 else total
 
 
-def pixel_to_world(pixel: np.ndarray, frame_size: int, pixels_per_unit: float) -> np.ndarray:
-    """Frame pixel (x right, y down) to world coordinates (y up): the inverse of the
-    renderer's world-to-pixel transform (``x * scale``, ``size - y * scale``)."""
-    px = np.asarray(pixel, dtype=np.float64)
-    return np.array([px[0] / pixels_per_unit, (frame_size - px[1]) / pixels_per_unit])
-
-
 def screen_to_world_direction(direction: np.ndarray) -> np.ndarray:
     """A screen direction (y down) as a world direction (y up)."""
     return np.array([direction[0], -direction[1]], dtype=np.float64)
@@ -353,7 +346,7 @@ class TeleopWindow:
         px = np.array([x - self.canvas.winfo_rootx(), y - self.canvas.winfo_rooty()], dtype=np.float64)
         if not np.all((px >= 0) & (px < self.cfg.frame_size)):
             return None
-        return pixel_to_world(px, self.renderer.size, self.renderer.scale)
+        return self.renderer.frame_to_world(px)
 
     def _show(self) -> None:
         frame = np.ascontiguousarray(self.renderer.draw(self.env), dtype=np.uint8)

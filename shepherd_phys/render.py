@@ -117,13 +117,26 @@ class Renderer:
 
     # -- coordinates -------------------------------------------------------------------
 
-    def _to_pixels(self, points: np.ndarray) -> np.ndarray:
-        """World points (..., 2) to fixed-point canvas coordinates (x right, y down) as int32."""
+    def world_to_frame(self, points: np.ndarray) -> np.ndarray:
+        """World points (..., 2), y up, to frame pixel coordinates (x right, y down), as floats."""
         points = np.asarray(points, dtype=np.float64)
         px = np.empty(points.shape, dtype=np.float64)
-        px[..., 0] = self._margin + points[..., 0] * self.scale
-        px[..., 1] = self._margin + self.size - points[..., 1] * self.scale
-        return np.rint(px * (1 << SHIFT)).astype(np.int32)
+        px[..., 0] = points[..., 0] * self.scale
+        px[..., 1] = self.size - points[..., 1] * self.scale
+        return px
+
+    def frame_to_world(self, pixels: np.ndarray) -> np.ndarray:
+        """Frame pixel coordinates (..., 2) back to world points: the inverse of ``world_to_frame``
+        (e.g. to turn a mouse position over a displayed frame into a place in the paddock)."""
+        px = np.asarray(pixels, dtype=np.float64)
+        world = np.empty(px.shape, dtype=np.float64)
+        world[..., 0] = px[..., 0] / self.scale
+        world[..., 1] = (self.size - px[..., 1]) / self.scale
+        return world
+
+    def _to_pixels(self, points: np.ndarray) -> np.ndarray:
+        """World points (..., 2) to fixed-point canvas coordinates (x right, y down) as int32."""
+        return np.rint((self.world_to_frame(points) + self._margin) * (1 << SHIFT)).astype(np.int32)
 
     def _radius(self, world_radius: float, minimum: float = 1.0) -> int:
         """A world length as a fixed-point pixel radius, at least ``minimum`` pixels."""

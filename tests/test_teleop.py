@@ -24,12 +24,11 @@ from agents.teleop import (
     check_existing,
     choose_action,
     key_direction,
-    pixel_to_world,
     pointer_action,
 )
 from shepherd_phys.config import make_config
 from shepherd_phys.env import ShepherdEnv
-from shepherd_phys.render import SHIFT, Renderer
+from shepherd_phys.render import Renderer
 
 TELEOP = [sys.executable, "-m", "shepherd_phys.cli", "teleop"]
 FRAME = 600  # TeleopConfig.frame_size
@@ -67,11 +66,12 @@ def test_keys_override_pointer_and_screen_up_is_world_up() -> None:
     np.testing.assert_array_equal(choose_action([], None, dog, 10.0), [0, 0])
 
 
-def test_pixel_to_world_inverts_the_renderer_transform() -> None:
+def test_frame_to_world_inverts_the_renderer_transform() -> None:
     renderer = Renderer(make_config(), size=FRAME)
+    np.testing.assert_allclose(renderer.frame_to_world([0.0, 0.0]), [0.0, 150.0])  # top-left pixel
+    np.testing.assert_allclose(renderer.frame_to_world([FRAME, FRAME]), [150.0, 0.0])
     for world in ([10.0, 10.0], [75.0, 120.5], [150.0, 0.0]):
-        pixel = renderer._to_pixels(np.array(world)) / (1 << SHIFT)  # it returns fixed-point pixels
-        np.testing.assert_allclose(pixel_to_world(pixel, renderer.size, renderer.scale), world, atol=0.05)
+        np.testing.assert_allclose(renderer.frame_to_world(renderer.world_to_frame(np.array(world))), world, atol=1e-9)
 
 
 def _short_episode(config, seed: int):
