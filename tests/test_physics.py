@@ -79,3 +79,14 @@ def test_contacts_are_counted():
     for _ in range(200):
         _, _, _, _, info = off.step(np.array([1.0, 1.0]))
         assert info["contacts"]["sheep_sheep"] == 0 and info["contacts"]["sheep_dog"] == 0
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seq=st.lists(st.tuples(finite, finite), min_size=1, max_size=30), seed=st.integers(0, 2**31 - 1))
+def test_random_actions_keep_a_large_flock_inside(seq, seed):
+    env = ShepherdEnv(n_sheep=400)
+    env.reset(seed=seed)
+    for a in seq:
+        obs, *_ = env.step(np.array(a))
+        assert np.isfinite(obs).all()
+    assert_inside(env)

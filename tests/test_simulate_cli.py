@@ -50,3 +50,14 @@ def test_heuristic_episode_succeeds_and_earns_the_bonus():
     ep = run_episode(env, StrombomShepherd(env.config), seed=1000)
     assert ep.success and ep.terminated and ep.rewards[-1] > 9.0
     assert np.hypot(*(ep.gcm_positions[-1] - env.target)) < env.config.task.success_radius
+
+
+def test_simulate_records_a_video_that_reads_back(tmp_path, capsys):
+    cv2 = pytest.importorskip("cv2")
+    path = tmp_path / "sim.mp4"
+    assert main(["simulate", "--episodes", "1", "--max-steps", "12", "--video", str(path), "--json"]) == 0
+    capture = cv2.VideoCapture(str(path))
+    frames = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+    capture.release()
+    assert frames == 13  # one after reset, one per step
+    assert json.loads(capsys.readouterr().out)["episodes"] == 1
