@@ -22,9 +22,14 @@ Defaults (chosen to reach the demonstrator's performance within a few minutes on
 class), ``warm_start=True`` (one DDPG agent carries its actor, critic and replay memory from
 iteration to iteration; only the reward changes, recomputed from stored states), a critic
 warm-up with the actor frozen at the start of every iteration (a fresh critic's gradients
-would otherwise wreck the BC actor), and little exploration (epsilon 0.1, Gaussian noise 0.1)
-so the data stay near the expert's states where phi is informative. The pure variant of the
-paper (random actor, fresh DDPG each iteration, paper epsilon schedule) is
+would otherwise wreck the BC actor), little exploration (epsilon 0.1, Gaussian noise 0.1)
+so the data stay near the expert's states where phi is informative, and a conservative RL step:
+actor lr 3e-5 and pi_i = the Monte-Carlo-best snapshot on w . mu that keeps the starting actor's
+success rate (``ALIRLConfig.snapshot_every``), so later iterations cannot collapse (in the
+2026-12-14 reproduce they do not improve either: iterations 2-4 keep pi_1's actor).
+Noise floor: ``noise_floor`` measures ||mu_E - mu|| for the demonstrator itself (about 12-14 with
+20 demonstrations and 10-20 MC episodes), the level below which t cannot be expected to fall.
+The pure variant of the paper (random actor, fresh DDPG each iteration, paper epsilon schedule) is
 ``ALIRLConfig.pure()`` (``--pure`` on the CLI).
 """
 
@@ -34,6 +39,7 @@ import argparse
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,8 +58,8 @@ from agents.rewards import LinearFeatureReward, RewardFunction
 def _default_ddpg() -> DDPGConfig:
     return DDPGConfig(
         learning_starts=500, epsilon_start=0.1, epsilon_decay=0.99, epsilon_min=0.02, noise_std=0.1,
-        critic_lr=1e-3, seed=100_000,
-    )
+        critic_lr=1e-3, actor_lr=3e-5, seed=100_000,
+    )  # actor lr 3e-5: fine-tuning, not relearning (1e-4: no 4k-step snapshot kept the start's success)
 
 
 @dataclass
@@ -70,12 +76,31 @@ class ALIRLConfig:
     """Stop threshold on t = ||mu_E - mu_bar|| (paper: 2)."""
     max_iterations: int = 4
     """Maximum number of IRL iterations (DDPG runs) after pi_0."""
-    ddpg_steps: int = 40_000
-    """DDPG env steps per iteration."""
+    ddpg_steps: int = 24_000
+    """DDPG env steps per iteration (critic warm-up included). Fewer than the 40,000 used before the
+    snapshot selection: runs that long at actor lr 1e-4 ended in a collapsed actor."""
     critic_warmup_steps: int = 8_000
     """Env steps at the start of each iteration during which only the critic learns."""
-    mc_episodes: int = 10
-    """Monte-Carlo rollouts per estimate of mu(pi); the same seeds every iteration."""
+    stop_when_stalled: bool = True
+    """End the loop when an iteration leaves t unchanged (see ``_stop_reason``)."""
+    snapshot_every: int = 4_000
+    """After the warm-up, every this many env steps (and once before the actor moves) the actor is
+    snapshotted and its mu estimated by Monte Carlo; the iteration's policy pi_i is the snapshot with
+    the largest w . mu (the RL step's own objective) among those whose Monte-Carlo success rate is
+    at least the starting actor's. 0: just the last actor (the paper's plain RL step).
+
+    Why: after the first projections w = mu_E - mu_bar is a residual direction whose reward
+    per step is higher on some mid-task states than at the goal, and a long DDPG run on it
+    drifts to a flock parked near the target that never finishes (reproduce 2026-12-14,
+    iterations 3 and 4: MC success 50 % and 0 %, ||mu_E - mu|| ~ 70). Such a parked flock can
+    even be *close* in mu (the RBF features barely tell "just outside the goal" from "in it"):
+    with 30 MC episodes and no success guard, iteration 3 became a 0 %-success policy at
+    distance 19.8, the closest of all. The success guard uses the env's own termination, which
+    the reward cannot see, so that no iteration loses the task."""
+    mc_episodes: int = 20
+    """Monte-Carlo rollouts per estimate of mu(pi); the same seeds every iteration. 20, not 10: with
+    10 the snapshot and returned-policy choices follow MC noise (the demonstrator's own 10-episode
+    estimate is 14.3 from mu_E) and picked a policy slower than the demonstrator (322 test steps)."""
     absorbing_goal: bool = True
     """Treat success as an absorbing state in mu and in the DDPG reward (module docstring)."""
     normalise_theta: bool = True
@@ -98,10 +123,11 @@ class ALIRLConfig:
 
     @classmethod
     def pure(cls, **overrides: Any) -> ALIRLConfig:
-        """The paper's variant: random initial actor, a fresh DDPG per iteration, epsilon from 1."""
+        """The paper's variant: random initial actor, a fresh DDPG per iteration (paper actor lr),
+        epsilon from 1, the last actor of each run (no snapshot selection)."""
         ddpg = DDPGConfig(seed=100_000, critic_lr=1e-3)
         return cls(**{"bc_init": False, "warm_start": False, "restart_from_best": False, "critic_warmup_steps": 0,
-                      "ddpg": ddpg, **overrides})
+                      "ddpg_steps": 40_000, "snapshot_every": 0, "ddpg": ddpg, **overrides})
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -156,6 +182,8 @@ class ALIRLResult:
     actor: Any
     """The chosen policy's ``agents.networks.Actor``."""
     wall_time: float
+    stop_reason: str
+    """Why the loop ended: t <= epsilon, the iteration limit, or no progress (see ``_stop_reason``)."""
 
     def policy(self):
         from agents.networks import ActorPolicy
@@ -255,14 +283,62 @@ def _agent_state(agent: DDPG) -> dict[str, dict]:
             for name in ("actor", "critic", "actor_target", "critic_target")}
 
 
-def _learn(agent: DDPG, cfg: ALIRLConfig, progress: bool) -> None:
-    """``cfg.ddpg_steps`` steps, the first ``critic_warmup_steps`` with the actor's learning rate at 0."""
+def _learn(agent: DDPG, cfg: ALIRLConfig, w: np.ndarray, estimate: Callable, progress: bool
+           ) -> tuple[dict, np.ndarray, dict[str, Any]]:
+    """One RL step: ``cfg.ddpg_steps`` steps, the first ``critic_warmup_steps`` with the actor's learning
+    rate at 0; returns ``(actor_state, mu, stats)`` of the snapshot with the largest ``w . mu``
+    among those that succeed at least as often as the first (see ``ALIRLConfig.snapshot_every``).
+
+    Snapshots are taken after the warm-up (the starting actor, so an iteration never ends worse on
+    its own objective than where it began) and every ``snapshot_every`` steps after it. The agent's
+    actor (and its target) are left at the chosen snapshot.
+    """
     warmup = min(cfg.critic_warmup_steps, cfg.ddpg_steps)
     if warmup:
         agent.actor_opt.lr = 0.0
         agent.learn(warmup, progress=progress)
         agent.actor_opt.lr = cfg.ddpg.actor_lr
-    agent.learn(cfg.ddpg_steps - warmup, progress=progress)
+    remaining = cfg.ddpg_steps - warmup
+    every = cfg.snapshot_every if cfg.snapshot_every > 0 else max(remaining, 1)
+    best: tuple[float, dict, np.ndarray, dict[str, Any]] | None = None
+    start_success = 0.0
+    while True:
+        if cfg.snapshot_every > 0 or remaining == 0:
+            policy = agent.policy("al-irl")
+            mu, stats = estimate(policy)
+            value = float(w @ mu)
+            if best is None:
+                start_success = stats["success_rate"]
+            last_stats = stats
+            if best is None or (value > best[0] and stats["success_rate"] >= start_success):
+                best = (value, {k: v.clone() for k, v in policy.actor.state_dict().items()}, mu, stats)
+        if remaining == 0:
+            break
+        n = min(every, remaining)
+        agent.learn(n, progress=progress)
+        remaining -= n
+    _, actor_state, mu, stats = best
+    if stats is not last_stats:  # an earlier snapshot won: continue from it
+        for name in ("actor", "actor_target"):
+            getattr(agent, name).module.load_state_dict(actor_state)
+    return actor_state, mu, stats
+
+
+def _stop_reason(t: list[float], epsilon: float, n_iterations: int, max_iterations: int,
+                 stop_when_stalled: bool = True) -> str | None:
+    """Why Algorithm 1 should stop now, or None to go on.
+
+    Besides t <= epsilon and the iteration limit: an iteration that leaves t unchanged (the RL
+    step kept the previous policy, so mu and hence mu_bar and theta repeat) would repeat itself
+    exactly; the projection has converged for this RL step, and further iterations only cost time.
+    """
+    if t[-1] <= epsilon:
+        return f"t <= epsilon = {epsilon:g}"
+    if stop_when_stalled and n_iterations >= 1 and len(t) >= 2 and t[-2] - t[-1] <= 1e-9 * t[-2]:
+        return "no progress: the RL step kept the previous policy, so t would repeat (converged)"
+    if n_iterations >= max_iterations:
+        return f"the maximum of {max_iterations} iterations"
+    return None
 
 
 def train_al_irl(
@@ -328,7 +404,8 @@ def train_al_irl(
     init = bc_actor if cfg.bc_init else None
     agent: DDPG | None = None
     base_time = state.wall_time  # seconds spent by an interrupted run being resumed (0 for a new one)
-    while state.t[-1] > cfg.epsilon and len(state.stats) <= cfg.max_iterations:
+    while (stop := _stop_reason(state.t, cfg.epsilon, len(state.stats) - 1, cfg.max_iterations,
+                                       cfg.stop_when_stalled)) is None:
         i = len(state.stats)
         if agent is None or not cfg.warm_start:
             resume = cfg.warm_start and state.agent_state is not None
@@ -346,9 +423,7 @@ def train_al_irl(
             reward = AbsorbingGoalReward(reward, cfg.gamma, env_config.task.success_radius)
         agent.reward_fn = reward
         t0 = time.perf_counter()
-        _learn(agent, cfg, progress)
-        policy = agent.policy("al-irl")
-        mu, stats = estimate(policy)
+        actor_state, mu, stats = _learn(agent, cfg, w, estimate, progress)
         stats["ddpg_seconds"] = time.perf_counter() - t0
         mu_bar, theta, t = projection_step(mu_expert, state.mu_bar, mu)
         state.mus.append(mu)
@@ -357,7 +432,7 @@ def train_al_irl(
         state.mu_bar = mu_bar
         state.stats.append(stats)
         if state.chosen == i:
-            state.best_actor = {k: v.clone() for k, v in policy.actor.state_dict().items()}
+            state.best_actor = actor_state
         state.agent_state = _agent_state(agent)
         state.wall_time = base_time + time.perf_counter() - t_start
         report(state)
@@ -369,12 +444,39 @@ def train_al_irl(
     actor.eval()
     wall = base_time + time.perf_counter() - t_start
     print(f"al-irl: chose iteration {state.chosen} (mu closest to mu_E, distance "
-          f"{state.distances[state.chosen]:.3f}); t = {[round(v, 3) for v in state.t]}; {wall:.0f}s", flush=True)
+          f"{state.distances[state.chosen]:.3f}); t = {[round(v, 3) for v in state.t]}; stopped: {stop}; "
+          f"{wall:.0f}s", flush=True)
     return ALIRLResult(
         t=state.t, thetas=np.stack(state.thetas), mus=np.stack(state.mus), mu_expert=mu_expert,
         distances=state.distances, stats=state.stats, chosen=state.chosen, feature_map=fmap, actor=actor,
-        wall_time=wall,
+        wall_time=wall, stop_reason=stop,
     )
+
+
+def noise_floor(demos: Demonstrations, demonstrator: Any, feature_map: RBFFeatureMap, mu_expert: np.ndarray,
+                cfg: ALIRLConfig, progress: bool = False) -> dict[str, Any]:
+    """How small ||mu_E - mu(pi)|| can get with these estimators, measured on the demonstrator itself.
+
+    ``expert_vs_mc``: ||mu_E - mu^(MC)(demonstrator)||, its mu estimated exactly as AL-IRL
+    estimates mu(pi_i) (``cfg.mc_episodes`` episodes on seeds ``cfg.mc_seed..``, same gamma and
+    absorbing tail). ``mc_vs_mc``: two such estimates on disjoint seed sets (``cfg.mc_seed..`` and
+    ``cfg.mc_seed + 10_000..``). A policy that *is* the demonstrator sits at about these
+    distances, and so does t once mu_bar has caught up with it: t cannot reach epsilon when the
+    floor is above it.
+    """
+    env_config = demos.env_config()
+    args = (feature_map, cfg.mc_episodes)
+    tail = (cfg.gamma, cfg.absorbing_goal, progress)
+    mu_a, _ = policy_feature_expectations(env_config, demonstrator, *args, cfg.mc_seed, *tail)
+    mu_b, _ = policy_feature_expectations(env_config, demonstrator, *args, cfg.mc_seed + 10_000, *tail)
+    return {
+        "expert_vs_mc": float(np.linalg.norm(mu_expert - mu_a)),
+        "mc_vs_mc": float(np.linalg.norm(mu_a - mu_b)),
+        "demonstrator": getattr(demonstrator, "name", "demonstrator"),
+        "mc_episodes": cfg.mc_episodes,
+        "seeds": [[cfg.mc_seed, cfg.mc_seed + cfg.mc_episodes - 1],
+                  [cfg.mc_seed + 10_000, cfg.mc_seed + 10_000 + cfg.mc_episodes - 1]],
+    }
 
 
 def cli_train(args: argparse.Namespace) -> int:

@@ -68,15 +68,19 @@ def plot_bc_loss(losses: Mapping[str, Sequence[float]], path: str | os.PathLike[
 
 
 def plot_t_curve(t_values: Sequence[float], path: str | os.PathLike[str], epsilon: float = 2.0,
-                 chosen: int | None = None) -> Path:
+                 chosen: int | None = None, floor: float | None = None) -> Path:
     """Fig. 3: t = ||mu_E - mu_bar|| per AL-IRL iteration (0: the random initial policy pi_0),
-    with the stop threshold epsilon and, if given, the iteration whose policy was returned."""
+    with the stop threshold epsilon, if given the iteration whose policy was returned, and if given
+    the noise floor (||mu_E - mu|| of the demonstrator itself, ``agents.al_irl.noise_floor``)."""
     t = np.asarray(t_values, dtype=np.float64)
     fig = _figure(6, 4)
     ax = fig.add_subplot()
     iterations = np.arange(len(t))
     ax.plot(iterations, t, marker="o", label="t")
     ax.axhline(epsilon, color="grey", linestyle="--", label=f"ε = {epsilon:g}")
+    if floor is not None:
+        ax.axhline(floor, color="tab:red", linestyle="--",
+                   label=f"noise floor: ‖μ_E − μ(demonstrator)‖ = {floor:.1f}")
     if chosen is not None:
         ax.plot(chosen, t[chosen], marker="*", markersize=14, color="tab:orange", linestyle="none",
                 label=f"returned policy (iteration {chosen})")

@@ -39,8 +39,10 @@ def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
     if len(t) >= 2:
         checks.append(("t falls over the AL-IRL iterations", min(t[1:]) < t[0],
                        " → ".join(f"{x:.2f}" for x in t)))
+    floor = results["al_irl"].get("noise_floor")
+    note = (f"; noise floor of the μ estimators {floor['expert_vs_mc']:.2f} (see Training)" if floor else "")
     checks.append((f"t reaches ε = {eps:g} (the paper: just above 2 after ~5 iterations)", min(t) <= eps,
-                   f"smallest t {min(t):.2f}"))
+                   f"smallest t {min(t):.2f}{note}"))
     return checks
 
 
@@ -93,6 +95,13 @@ def render_report(results: dict[str, Any]) -> str:
         f"- BC (DNN): {results['bc']['summary']}",
         f"- DDPG baseline (env reward): {results['ddpg']['summary']}",
         f"- AL-IRL: {al['summary']}",
+        *([f"- Noise floor of the μ estimators, measured on the demonstrator ({fl['demonstrator']}) itself: "
+           f"‖μ_E − μ(demonstrator)‖ = {fl['expert_vs_mc']:.2f} with μ(demonstrator) estimated exactly as AL-IRL "
+           f"estimates μ(π_i) ({fl['mc_episodes']} Monte-Carlo episodes, seeds {fl['seeds'][0][0]}..{fl['seeds'][0][1]}), "
+           f"and {fl['mc_vs_mc']:.2f} between two such estimates on disjoint seeds. A policy that behaves exactly "
+           f"like the demonstrator is that far from μ_E, so t cannot be expected to reach ε = {al['epsilon']:g} "
+           f"(dashed red line in Fig. 3)."]
+          if (fl := al.get("noise_floor")) else []),
         "",
         "| AL-IRL iteration | t = ‖μ_E − μ̄‖ | ‖μ_E − μ(π_i)‖ | Monte-Carlo success | Monte-Carlo steps |",
         "|---|---|---|---|---|",

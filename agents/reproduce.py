@@ -174,7 +174,14 @@ def reproduce(out: Path, cfg: ReproduceConfig, demos_path: Path | None = None, q
         # The actor starts from the BC baseline above (ALIRLConfig.bc_init) instead of a second BC fit.
         al = train_al_irl(demos, al_cfg, out_dir=ckpt["al-irl"], progress=progress,
                           bc_actor=bc.actor.state_dict() if al_cfg.bc_init else None)
-        fig3 = plot_t_curve(al.t, out / "fig3_t_per_iteration.png", epsilon=al_cfg.epsilon, chosen=al.chosen)
+        floor = None
+        if demos.policy_name == "strombom":  # a demonstrator we can replay: measure the estimators' noise floor
+            from agents.al_irl import noise_floor
+            from shepherd_phys.policies import StrombomShepherd
+
+            floor = noise_floor(demos, StrombomShepherd(env_config), al.feature_map, al.mu_expert, al_cfg)
+        fig3 = plot_t_curve(al.t, out / "fig3_t_per_iteration.png", epsilon=al_cfg.epsilon, chosen=al.chosen,
+                            floor=floor["expert_vs_mc"] if floor else None)
 
     setups = table_setups(demos.policy_name, ckpt)
     rows: list[dict[str, Any]] = []
@@ -211,7 +218,7 @@ def reproduce(out: Path, cfg: ReproduceConfig, demos_path: Path | None = None, q
                "summary": f"{bc_cfg.epochs} epochs of SGD (lr {bc_cfg.lr:g}, batch {bc_cfg.batch_size}) on "
                           f"{demos.n_samples} pairs, MSE {bc.losses[0]:.4f} → {bc.losses[-1]:.4f}"},
         "ddpg": _ddpg_results(agent, ddpg_log),
-        "al_irl": _al_irl_results(al, al_cfg, bc_epochs=bc_cfg.epochs),
+        "al_irl": {**_al_irl_results(al, al_cfg, bc_epochs=bc_cfg.epochs), "noise_floor": floor},
         "figures": {"bc_loss": _rel(fig2, out), "t_curve": _rel(fig3, out), "trajectories": _rel(fig4, out)},
         "checkpoints": {name: _rel(path, out) for name, path in ckpt.items()},
         "stage_seconds": timer.seconds,
@@ -242,7 +249,7 @@ def _ddpg_results(agent: Any, log: Any) -> dict[str, Any]:
 def _al_irl_results(al: Any, al_cfg: Any, bc_epochs: int) -> dict[str, Any]:
     """Training summary of AL-IRL: t per iteration, the chosen iteration and its Monte-Carlo stats."""
     iterations = len(al.t) - 1
-    stop = "t ≤ ε" if al.t[-1] <= al_cfg.epsilon else f"the maximum of {al_cfg.max_iterations} iterations"
+    stop = al.stop_reason
     init = f"actor from the BC baseline ({bc_epochs} epochs)" if al_cfg.bc_init else "random actor"
     chosen = al.stats[al.chosen]
     return {
@@ -260,7 +267,7 @@ def _al_irl_results(al: Any, al_cfg: Any, bc_epochs: int) -> dict[str, Any]:
             f"{al_cfg.ddpg_steps} DDPG steps ({init}, "
             f"{'warm start across iterations' if al_cfg.warm_start else 'fresh DDPG each iteration'}), "
             f"μ(π) from {al_cfg.mc_episodes} Monte-Carlo episodes (seeds {al_cfg.mc_seed}.."
-            f"{al_cfg.mc_seed + al_cfg.mc_episodes - 1}); stopped at {stop}; returned iteration {al.chosen} "
+            f"{al_cfg.mc_seed + al_cfg.mc_episodes - 1}); stopped: {stop}; returned iteration {al.chosen} "
             f"(its μ is the closest to μ_E: distance {al.distances[al.chosen]:.3f}; Monte-Carlo success "
             f"{chosen['success_rate']:.0%}, {chosen['mean_steps']:.1f} steps)"
         ),

@@ -32,6 +32,7 @@ def tiny_run(tmp_path_factory):
     base = ALIRLConfig()
     cfg = dataclasses.replace(
         base, k=8, kmeans_n_init=1, max_iterations=2, ddpg_steps=150, critic_warmup_steps=50, mc_episodes=2,
+        stop_when_stalled=False,  # tiny budgets often keep the previous policy; run every iteration
         bc=BCConfig(epochs=3),
         ddpg=dataclasses.replace(base.ddpg, learning_starts=64, buffer_size=2_000),
     )
@@ -53,6 +54,16 @@ def test_two_iterations_end_to_end(tiny_run) -> None:
     np.testing.assert_allclose(policy.act(obs, None), result.policy().act(obs, None), rtol=1e-6)
 
 
+def test_stop_reasons() -> None:
+    from agents.al_irl import _stop_reason
+
+    assert _stop_reason([40.0], 2.0, 0, 4) is None  # only pi_0 so far
+    assert _stop_reason([40.0, 1.5], 2.0, 1, 4).startswith("t <= epsilon")
+    assert _stop_reason([40.0, 20.0, 20.0], 2.0, 2, 4).startswith("no progress")
+    assert _stop_reason([40.0, 20.0, 20.0], 2.0, 2, 4, stop_when_stalled=False) is None
+    assert _stop_reason([40.0, 20.0, 10.0, 9.0], 2.0, 3, 3) == "the maximum of 3 iterations"
+
+
 def test_resume_continues_from_the_checkpoint(tiny_run) -> None:
     demos, cfg, out, result, _ = tiny_run
     again = train_al_irl(demos, cfg, out / "ckpt", progress=False)  # already finished: nothing to redo
@@ -62,3 +73,58 @@ def test_resume_continues_from_the_checkpoint(tiny_run) -> None:
     assert len(more.t) == 4 and more.t[:3] == pytest.approx(result.t)
     with pytest.raises(ValueError, match="different config"):
         train_al_irl(demos, dataclasses.replace(cfg, k=9), out / "ckpt", progress=False)
+
+
+def test_noise_floor_is_zero_when_the_demos_are_the_mc_episodes(tiny_run) -> None:
+    from agents.al_irl import noise_floor
+    from shepherd_phys.policies import StrombomShepherd
+
+    _, cfg, _, result, env_config = tiny_run
+    # demonstrations recorded on exactly the MC seeds: mu_E and the demonstrator's MC estimate coincide
+    demos = record_demonstrations(env_config, n_episodes=cfg.mc_episodes, seed=cfg.mc_seed, progress=False)
+    from agents.feature_expectations import feature_expectations
+
+    mu_e = feature_expectations(result.feature_map, demos.episodes(), cfg.gamma, cfg.absorbing_goal)
+    floor = noise_floor(demos, StrombomShepherd(env_config), result.feature_map, mu_e, cfg)
+    assert floor["expert_vs_mc"] == pytest.approx(0.0, abs=1e-9)
+    assert floor["mc_vs_mc"] > 0.0  # other seeds, other episodes
+    assert floor["seeds"] == [[cfg.mc_seed, cfg.mc_seed + cfg.mc_episodes - 1],
+                              [cfg.mc_seed + 10_000, cfg.mc_seed + 10_000 + cfg.mc_episodes - 1]]
+
+
+def test_snapshot_selection_keeps_the_start_when_nothing_beats_it() -> None:
+    """A snapshot that loses success is never chosen over the starting actor, however high its w . mu."""
+    from agents.al_irl import _learn
+
+    class FakeAgent:
+        def __init__(self) -> None:
+            self.actor_opt = type("Opt", (), {"lr": 1.0})()
+            self.n = 0
+            self.loaded: list[str] = []
+            self.actor = self.actor_target = type("Net", (), {"module": self})()
+
+        def learn(self, steps, progress=False):
+            self.n += steps
+
+        def policy(self, name):
+            import torch
+
+            return type("P", (), {"actor": type("A", (), {"state_dict": lambda _s, n=self.n: {"n": torch.tensor(n)}})()})()
+
+        def load_state_dict(self, sd):
+            self.loaded.append(int(sd["n"]))
+
+    cfg = dataclasses.replace(ALIRLConfig(), ddpg_steps=30, critic_warmup_steps=10, snapshot_every=10)
+    # snapshot after n env steps: n=10 start (success 1), n=20 better w.mu but success 0, n=30 worse w.mu
+    table = {10: (1.0, 1.0), 20: (5.0, 0.0), 30: (0.5, 1.0)}
+
+    def estimate(policy):
+        n = int(policy.actor.state_dict()["n"])
+        value, success = table[n]
+        return np.array([value]), {"success_rate": success, "n": n}
+
+    agent = FakeAgent()
+    _, mu, stats = _learn(agent, cfg, np.array([1.0]), estimate, progress=False)
+    assert stats["n"] == 10 and mu[0] == 1.0
+    assert agent.loaded == [10, 10]  # actor and its target reset to the chosen snapshot
+    assert agent.actor_opt.lr == cfg.ddpg.actor_lr
