@@ -18,15 +18,19 @@ def assert_inside(env: ShepherdEnv) -> None:
     assert (pos >= 0.0).all() and (pos <= size).all(), f"body outside the paddock: {pos.min()}, {pos.max()}"
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seq=actions, seed=st.integers(0, 2**31 - 1))
-def test_random_actions_keep_everyone_inside(seq, seed):
-    env = ShepherdEnv(n_sheep=10)
+def _run_actions(n_sheep: int, seq: list[tuple[float, float]], seed: int) -> None:
+    env = ShepherdEnv(n_sheep=n_sheep)
     env.reset(seed=seed)
     for a in seq:
         obs, *_ = env.step(np.array(a))
         assert np.isfinite(obs).all()
     assert_inside(env)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seq=actions, seed=st.integers(0, 2**31 - 1))
+def test_random_actions_keep_everyone_inside(seq, seed):
+    _run_actions(10, seq, seed)
 
 
 def _ram(env: ShepherdEnv, corner: np.ndarray, steps: int) -> None:
@@ -84,9 +88,4 @@ def test_contacts_are_counted():
 @settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seq=st.lists(st.tuples(finite, finite), min_size=1, max_size=30), seed=st.integers(0, 2**31 - 1))
 def test_random_actions_keep_a_large_flock_inside(seq, seed):
-    env = ShepherdEnv(n_sheep=400)
-    env.reset(seed=seed)
-    for a in seq:
-        obs, *_ = env.step(np.array(a))
-        assert np.isfinite(obs).all()
-    assert_inside(env)
+    _run_actions(400, seq, seed)
