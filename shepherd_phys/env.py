@@ -147,7 +147,8 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def gcm(self) -> np.ndarray:
         """The sheep's global centre of mass (2,)."""
-        return self._pos[: self._n].sum(axis=0) / self._n
+        gcm = self._centre()
+        return np.array((gcm.real, gcm.imag))
 
     @property
     def world(self) -> World:
@@ -165,10 +166,10 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
         self.last_reward = 0.0
         self.episode_return = 0.0
         self.success = False
-        gcm = self.gcm
-        self._distance = float(np.hypot(*(gcm - self.target)))
+        gcm = self._centre()
+        self._distance = abs(gcm - self._target_z)
         self.dog_trail = [self._pos[self._n].copy()]
-        self.gcm_trail = [gcm]
+        self.gcm_trail = [np.array((gcm.real, gcm.imag))]
         return self._observation(), self._info(self._world.contacts)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -184,7 +185,7 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
         contacts = self._world.step(as_xy(velocities))
         self._set_positions(self._world.positions())
         self.step_count += 1
-        gcm = complex(self._z[:n].sum()) / n
+        gcm = self._centre()
         distance = abs(gcm - self._target_z)
         reward = progress_reward(distance, self._distance, self.config.task.success_radius)
         self._distance = distance
@@ -207,6 +208,10 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._renderer.draw(self)
 
     # -- helpers ------------------------------------------------------------------------------
+    def _centre(self) -> complex:
+        """The GCM as a complex number."""
+        return complex(self._z[: self._n].sum()) / self._n
+
     def _set_positions(self, positions: np.ndarray) -> None:
         self._pos = positions
         self._z = as_complex(positions)
