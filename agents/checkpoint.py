@@ -63,6 +63,8 @@ def save_checkpoint(
         raise ValueError(f"meta keys {clash} are reserved by the checkpoint format")
     arrays = arrays or {}
     directory = Path(directory)
+    if directory.exists() and (not directory.is_dir() or (any(directory.iterdir()) and not has_checkpoint(directory))):
+        raise ValueError(f"{directory} exists and is not a shepherd-phys checkpoint; refusing to replace it")
     directory.parent.mkdir(parents=True, exist_ok=True)
     old = _old_path(directory)
     if directory.exists() and old.exists():

@@ -133,3 +133,15 @@ def test_reserved_meta_and_unknown_kind_refused_on_save(tmp_path):
         save_checkpoint(tmp_path / "ck", "bc", {"format": "x"}, {})
     with pytest.raises(ValueError, match="kind"):
         save_checkpoint(tmp_path / "ck", "ppo", {}, {})
+
+
+def test_save_refuses_to_replace_a_folder_that_is_not_a_checkpoint(tmp_path):
+    precious = tmp_path / "home"
+    precious.mkdir()
+    (precious / "thesis.txt").write_text("years of work")
+    with pytest.raises(ValueError, match="not a shepherd-phys checkpoint"):
+        _save(precious)
+    assert (precious / "thesis.txt").read_text() == "years of work"
+    (tmp_path / "empty").mkdir()
+    _save(tmp_path / "empty")  # an empty folder is fine
+    assert has_checkpoint(tmp_path / "empty")
