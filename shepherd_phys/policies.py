@@ -16,6 +16,16 @@ from shepherd_phys.strombom import as_complex, shepherd_heading
 if TYPE_CHECKING:
     from shepherd_phys.env import ShepherdEnv
 
+POLICY_STREAM = 1
+"""Policies seed their generator with ``(seed, POLICY_STREAM)``: ``run_episode`` gives env and
+policy the same seed, and a plain ``default_rng(seed)`` would replay the env's own stream
+(Gymnasium seeds the env with the same PCG64), correlating the dog's noise with the sheep's."""
+
+
+def policy_rng(seed: int | None) -> np.random.Generator:
+    """A policy's generator for episode ``seed``, independent of the env's for the same seed."""
+    return np.random.default_rng(None if seed is None else (seed, POLICY_STREAM))
+
 
 class Policy(Protocol):
     """What drives the dog."""
@@ -44,7 +54,7 @@ class StrombomShepherd:
         self._rng = np.random.default_rng()
 
     def reset(self, seed: int | None = None) -> None:
-        self._rng = np.random.default_rng(seed)
+        self._rng = policy_rng(seed)
 
     def act(self, obs: np.ndarray, env: ShepherdEnv) -> np.ndarray:
         dog, target = env.dog_position, env.target
@@ -63,7 +73,7 @@ class RandomPolicy:
         self._rng = np.random.default_rng()
 
     def reset(self, seed: int | None = None) -> None:
-        self._rng = np.random.default_rng(seed)
+        self._rng = policy_rng(seed)
 
     def act(self, obs: np.ndarray, env: ShepherdEnv) -> np.ndarray:
         return self._rng.uniform(-1.0, 1.0, 2).astype(np.float32)

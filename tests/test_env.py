@@ -165,3 +165,13 @@ def test_heuristic_shepherd_herds_ten_sheep():
     episodes = run_episodes(env, StrombomShepherd(env.config), 20, seed=1000, progress=False)
     success = np.mean([e.success for e in episodes])
     assert success >= 0.95, f"heuristic success {success:.0%}"
+
+
+def test_policy_noise_is_independent_of_the_env_stream():
+    from gymnasium.utils.seeding import np_random
+
+    from shepherd_phys.policies import policy_rng
+
+    env_draws = np_random(7)[0].random(200)
+    assert not np.intersect1d(env_draws, policy_rng(7).random(200)).size
+    assert np.array_equal(policy_rng(7).random(5), policy_rng(7).random(5))
