@@ -15,7 +15,8 @@ so with a plain terminal (no value after success) the agent would rather keep co
 reward than finish. We treat the goal as absorbing, as Eq. 21 does (the sum runs to infinity
 and the flock stays at the target): the terminal transition earns R(s_T) / (1 - gamma), the
 discounted value of staying in s_T forever, and ``agents.feature_expectations`` adds the
-same tail to every successful episode's mu. theta . mu is then exactly the value DDPG maximises.
+same tail to every successful episode's mu. theta . mu is then an affine function of the value DDPG
+maximises (R is paid on s', mu counts s_0 too), so both rank policies alike.
 
 Defaults (chosen to reach the demonstrator's performance within a few minutes on 2 cores):
 ``bc_init=True`` (the actor starts from behavioural cloning, the demonstrator's own policy
@@ -120,6 +121,11 @@ class ALIRLConfig:
     """Seed of K-means."""
     mc_seed: int = 20_000
     """First seed of the Monte-Carlo rollouts (disjoint from demos 0.. and tests 5000..)."""
+
+    def __post_init__(self) -> None:
+        for name in ("k", "max_iterations", "ddpg_steps", "mc_episodes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"ALIRLConfig.{name} must be >= 1, got {getattr(self, name)}")
 
     @classmethod
     def pure(cls, **overrides: Any) -> ALIRLConfig:
@@ -488,11 +494,17 @@ def cli_train(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if has_checkpoint(out) and not getattr(args, "resume", False):
         raise ValueError(f"{out} already holds a checkpoint; pass --resume to continue it or choose another --out")
-    overrides: dict[str, Any] = {"seed": args.seed}
+    base = ALIRLConfig.pure() if getattr(args, "pure", False) else ALIRLConfig()
+    # --seed moves every seeded part: K-means, BC and DDPG (whose episode seeds stay clear of demos and tests)
+    overrides: dict[str, Any] = {
+        "seed": args.seed,
+        "bc": dataclasses.replace(base.bc, seed=base.bc.seed + args.seed),
+        "ddpg": dataclasses.replace(base.ddpg, seed=base.ddpg.seed + args.seed),
+    }
     for flag, name in (("iterations", "max_iterations"), ("ddpg_steps", "ddpg_steps"), ("mc_episodes", "mc_episodes")):
         if getattr(args, flag, None) is not None:
             overrides[name] = getattr(args, flag)
-    cfg = ALIRLConfig.pure(**overrides) if getattr(args, "pure", False) else ALIRLConfig(**overrides)
+    cfg = dataclasses.replace(base, **overrides)
     bc_dir = getattr(args, "bc", None)
     bc_actor = load_bc_actor_state(bc_dir) if bc_dir and cfg.bc_init else None
     demos = Demonstrations.load(args.demos)

@@ -42,6 +42,12 @@ class BCConfig:
     torch_threads: int = 1
     """torch intra-op threads (the network is tiny; more threads only add contention)."""
 
+    def __post_init__(self) -> None:
+        if self.epochs < 1 or self.batch_size < 1:
+            raise ValueError(f"BC epochs and batch_size must be >= 1, got {self.epochs}, {self.batch_size}")
+        if not self.lr > 0:
+            raise ValueError(f"BC learning rate must be > 0, got {self.lr}")
+
 
 @dataclass
 class BCResult:
@@ -111,12 +117,8 @@ def load_bc_actor_state(directory: str | Path) -> dict:
 
 def cli_train(args: argparse.Namespace) -> int:
     """``shepherd-phys train bc --demos PATH.npz --out DIR [--epochs N] [--lr LR] [--seed S]``."""
-    defaults = BCConfig()
-    cfg = BCConfig(
-        epochs=getattr(args, "epochs", None) or defaults.epochs,
-        lr=getattr(args, "lr", None) or defaults.lr,
-        seed=getattr(args, "seed", None) if getattr(args, "seed", None) is not None else defaults.seed,
-    )
+    given = {name: getattr(args, name, None) for name in ("epochs", "lr", "seed")}
+    cfg = BCConfig(**{name: value for name, value in given.items() if value is not None})
     demos = Demonstrations.load(args.demos)
     result = train_bc(demos, cfg, progress=not getattr(args, "no_progress", False))
     save_bc(args.out, result, cfg, demos)

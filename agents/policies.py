@@ -31,15 +31,10 @@ def parse_spec(spec: str) -> tuple[str, Path | None]:
 def load_policy(spec: str, env_config: ShepherdConfig) -> Policy:
     """Build the policy a spec names; checkpoints must exist and be of the spec's kind."""
     kind, directory = parse_spec(spec)
-    if kind == "strombom":
-        from shepherd_phys.policies import StrombomShepherd
+    if directory is None:
+        from shepherd_phys.simulate import builtin_policy
 
-        return StrombomShepherd(env_config)
-    if kind == "random":
-        from shepherd_phys.policies import RandomPolicy
-
-        return RandomPolicy()
-    assert directory is not None
+        return builtin_policy(kind, env_config)
     return _checkpoint_policy(kind, directory)
 
 

@@ -11,7 +11,6 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-POLICY_HELP = "strombom | random | bc:DIR | ddpg:DIR | al-irl:DIR"
 
 
 def _add_env_args(p: argparse.ArgumentParser, sheep_default: int = 10) -> None:
@@ -74,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler="agents.al_irl:cli_train")
 
     p = sub.add_parser("evaluate", help="evaluate a policy on test episodes (Table III columns)")
-    p.add_argument("--policy", required=True, help=POLICY_HELP)
+    p.add_argument("--policy", required=True, help="strombom | random | bc:DIR | ddpg:DIR | al-irl:DIR")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=5000)
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -110,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler = getattr(importlib.import_module(module_name), func_name)
     try:
         return int(handler(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, OSError) as exc:  # bad input, or a path that cannot be read or written
         print(f"shepherd-phys {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -108,7 +108,7 @@ class TaskParams:
     """L, side of the square paddock [0, L]^2."""
     start_area: tuple[float, float, float, float] | None = None
     """(xmin, ymin, xmax, ymax) where sheep and dog start; None: [100, 140]^2, grown towards the
-    bottom left for large flocks (side max(40, 2.5 sqrt(N)))."""
+    bottom left for large flocks (side max(40, 2.5 sqrt(N + 1)))."""
     target: Point = (10.0, 10.0)
     """Where the flock must be taken."""
     success_radius: float = 10.0

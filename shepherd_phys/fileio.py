@@ -69,12 +69,14 @@ def load_npz(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     object (pickled) arrays.
     """
     path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not an .npz archive")
     try:
         with np.load(path, allow_pickle=False) as data:
             return {key: data[key] for key in data.files}
     except ValueError as exc:
         raise ValueError(f"{path}: refusing to load pickled (object) data: {exc}") from exc
     except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        if isinstance(exc, FileNotFoundError):
-            raise
         raise ValueError(f"{path}: not a readable .npz archive ({exc})") from exc

@@ -86,8 +86,8 @@ def test_missing_and_wrong_kind_checkpoints_are_refused(tmp_path: Path) -> None:
 
 def test_builtin_policies_load() -> None:
     cfg = make_config("open")
-    assert load_policy("strombom", cfg).name
-    assert load_policy("random", cfg).name
+    assert load_policy("strombom", cfg).name == "strombom"
+    assert load_policy("random", cfg).name == "random"
 
 
 def test_figures_are_written(tmp_path: Path) -> None:
@@ -117,5 +117,12 @@ def test_evaluate_cli_json_on_three_strombom_episodes(tmp_path: Path) -> None:
         assert key in result
     assert result["episodes"] == 3
     assert result["per_episode"]["seeds"] == [5000, 5001, 5002]
-    assert 0.0 <= result["success_rate"] <= 1.0
+    from shepherd_phys.env import ShepherdEnv
+    from shepherd_phys.policies import StrombomShepherd
+    from shepherd_phys.rollout import run_episodes
+
+    env = ShepherdEnv()
+    direct = run_episodes(env, StrombomShepherd(env.config), 3, 5000, progress=False)
+    assert result["success_rate"] == pytest.approx(np.mean([e.success for e in direct]))
+    assert result["mean_steps"] == pytest.approx(np.mean([e.steps for e in direct]))
     assert video.stat().st_size > 0

@@ -87,5 +87,5 @@ def test_reproduce_quick_writes_every_file(tmp_path: Path) -> None:
         assert (out / "checkpoints" / name / "checkpoint.json").is_file()
     for row in results["setups"]:
         assert row["episodes"] == 5 and row["per_episode"]["seeds"] == [5000, 5001, 5002, 5003, 5004]
-    assert len(results["al_irl"]["t"]) >= 1
+    assert len(results["al_irl"]["t"]) >= 2  # pi_0 and at least one trained policy
     assert results["wall_seconds"] > 0 and set(results["stage_seconds"]) >= {"bc", "ddpg", "al-irl", "evaluation"}

@@ -16,9 +16,13 @@ from shepherd_phys.rollout import Episode, run_episode
 def test_simulate_json_summary(capsys):
     assert main(["simulate", "--episodes", "3", "--seed", "1000", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["episodes"] == 3 and 0.0 <= out["success_rate"] <= 1.0
-    for key in ("mean_steps", "std_steps", "reward_per_action", "std_reward_per_action"):
-        assert np.isfinite(out[key])
+    env = ShepherdEnv()
+    direct = [run_episode(env, StrombomShepherd(env.config), seed) for seed in (1000, 1001, 1002)]
+    assert out["episodes"] == 3
+    assert out["success_rate"] == pytest.approx(np.mean([e.success for e in direct]))
+    assert out["mean_steps"] == pytest.approx(np.mean([e.steps for e in direct]))
+    assert out["std_steps"] == pytest.approx(np.std([e.steps for e in direct]))
+    assert out["reward_per_action"] == pytest.approx(np.mean([e.reward_per_action for e in direct]))
 
 
 def test_simulate_refuses_unknown_policy(capsys):
