@@ -221,12 +221,9 @@ class _State:
 
 
 def _mc_stats(mu: np.ndarray, mu_expert: np.ndarray, episodes: list) -> dict[str, Any]:
-    return {
-        "distance": float(np.linalg.norm(mu_expert - mu)),
-        "success_rate": float(np.mean([e.success for e in episodes])),
-        "mean_steps": float(np.mean([e.steps for e in episodes])),
-        "reward_per_action": float(np.mean([e.reward_per_action for e in episodes])),
-    }
+    from shepherd_phys.rollout import summarise
+
+    return {"distance": float(np.linalg.norm(mu_expert - mu)), **summarise(episodes)}
 
 
 def _save(out_dir: Path, cfg: ALIRLConfig, env_config: Any, fmap: RBFFeatureMap, mu_expert: np.ndarray,

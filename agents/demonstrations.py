@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from shepherd_phys.fileio import load_npz, save_npz_atomic
+from shepherd_phys.rollout import reward_per_action
 
 FORMAT = "shepherd-phys-demos"
 VERSION = 1
@@ -72,11 +73,11 @@ class DemoEpisode:
 
     @property
     def total_reward(self) -> float:
-        return float(self.rewards.sum())
+        return float(self.rewards.sum(dtype=np.float64))
 
     @property
     def reward_per_action(self) -> float:
-        return self.total_reward / max(self.steps, 1)
+        return reward_per_action(self.rewards)
 
 
 @dataclass(frozen=True)
@@ -283,14 +284,9 @@ def append_episode(
 
 def summary(demos: Demonstrations) -> dict[str, float]:
     """Episodes, samples, success rate, mean steps and reward per action of a demonstration set."""
-    eps = demos.episodes()
-    return {
-        "episodes": demos.n_episodes,
-        "samples": demos.n_samples,
-        "success_rate": float(demos.successes.mean()),
-        "mean_steps": float(np.mean([e.steps for e in eps])),
-        "reward_per_action": float(np.mean([e.reward_per_action for e in eps])),
-    }
+    from shepherd_phys.rollout import summarise
+
+    return {"samples": demos.n_samples, **summarise(demos.episodes())}
 
 
 def cli_demos(args: argparse.Namespace) -> int:

@@ -77,8 +77,8 @@ class EvalResult:
         return float(self.successes.mean())
 
     def summary(self) -> dict[str, Any]:
-        """The Table III numbers (``shepherd_phys.simulate.summarise``) plus per-episode values, JSON-able."""
-        from shepherd_phys.simulate import summarise
+        """The Table III numbers (``shepherd_phys.rollout.summarise``) plus per-episode values, JSON-able."""
+        from shepherd_phys.rollout import summarise
 
         return {
             "policy": self.policy,

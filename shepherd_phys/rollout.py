@@ -6,7 +6,7 @@ teleoperation, so every episode everywhere is recorded the same way.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +14,11 @@ from tqdm.auto import tqdm
 
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.policies import Policy
+
+
+def reward_per_action(rewards: np.ndarray) -> float:
+    """The paper's metric: an episode's total reward / its number of steps (0 for no steps)."""
+    return float(np.asarray(rewards).sum(dtype=np.float64)) / max(len(rewards), 1)
 
 
 @dataclass(frozen=True)
@@ -54,7 +59,7 @@ class Episode:
     @property
     def reward_per_action(self) -> float:
         """The paper's metric: total reward / number of steps."""
-        return self.total_reward / max(self.steps, 1)
+        return reward_per_action(self.rewards)
 
 
 class EpisodeRecorder:
@@ -133,3 +138,17 @@ def run_episodes(
             bar.set_postfix(success=f"{np.mean([e.success for e in episodes]):.0%}")
             bar.update()
     return episodes
+
+
+def summarise(episodes: Sequence[Episode]) -> dict[str, float | int]:
+    """Table III's columns over ``episodes``: success rate, steps and reward per action (mean, std)."""
+    steps = np.array([e.steps for e in episodes], dtype=np.float64)
+    rpa = np.array([e.reward_per_action for e in episodes])
+    return {
+        "episodes": len(episodes),
+        "success_rate": float(np.mean([e.success for e in episodes])),
+        "mean_steps": float(steps.mean()),
+        "std_steps": float(steps.std()),
+        "reward_per_action": float(rpa.mean()),
+        "std_reward_per_action": float(rpa.std()),
+    }

@@ -6,12 +6,11 @@ import argparse
 import json
 import sys
 
-import numpy as np
 
 from shepherd_phys.config import ShepherdConfig, make_config
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.policies import Policy, RandomPolicy, StrombomShepherd
-from shepherd_phys.rollout import Episode, run_episode, run_episodes
+from shepherd_phys.rollout import run_episode, run_episodes, summarise
 
 
 def builtin_policy(name: str, config: ShepherdConfig) -> Policy:
@@ -29,20 +28,6 @@ def env_config_from_args(args: argparse.Namespace) -> ShepherdConfig:
     if args.max_steps is not None:
         overrides["max_steps"] = args.max_steps
     return make_config(args.preset, **overrides)
-
-
-def summarise(episodes: list[Episode]) -> dict[str, float | int]:
-    """Table III's columns over ``episodes``: success rate, steps and reward per action (mean, std)."""
-    steps = np.array([e.steps for e in episodes], dtype=np.float64)
-    rpa = np.array([e.reward_per_action for e in episodes])
-    return {
-        "episodes": len(episodes),
-        "success_rate": float(np.mean([e.success for e in episodes])),
-        "mean_steps": float(steps.mean()),
-        "std_steps": float(steps.std()),
-        "reward_per_action": float(rpa.mean()),
-        "std_reward_per_action": float(rpa.std()),
-    }
 
 
 def format_summary(summary: dict[str, float | int], label: str) -> str:
