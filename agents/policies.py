@@ -40,20 +40,12 @@ def load_policy(spec: str, env_config: ShepherdConfig) -> Policy:
 
 def _checkpoint_policy(kind: str, directory: Path) -> Policy:
     """The actor stored in a checkpoint directory, as a deterministic policy."""
-    from agents.checkpoint import load_checkpoint
-    from agents.networks import Actor, ActorPolicy
+    from agents.ddpg import load_actor
+    from agents.networks import ActorPolicy
 
     if not directory.is_dir():
         raise ValueError(f"{directory}: no such checkpoint directory")
-    checkpoint = load_checkpoint(directory, expected_kind=kind)
-    if "actor" not in checkpoint.tensors:
-        raise ValueError(f"{directory}: {kind} checkpoint has no actor.pt")
-    network = checkpoint.meta["network"]
-    actor = Actor(network["obs_dim"], network["act_dim"], tuple(network["hidden"]), network["obs_scale"])
-    try:
-        actor.load_state_dict(checkpoint.tensors["actor"])
-    except RuntimeError as exc:
-        raise ValueError(f"{directory}/actor.pt does not match the network in checkpoint.json: {exc}") from exc
+    actor = load_actor(directory, expected_kind=kind)
     actor.eval()
     return ActorPolicy(actor, name=kind)
 
