@@ -260,6 +260,15 @@ def record_demonstrations(
     return Demonstrations.from_episodes(episodes, env_config, policy.name)
 
 
+def append_refusal(demos: Demonstrations, env_config: Any, policy_name: str) -> str | None:
+    """Why episodes of ``policy_name`` in ``env_config`` cannot join ``demos`` (None if they can)."""
+    if demos.metadata["env_config"] != _config_dict(env_config):
+        return "recorded with a different env config"
+    if demos.policy_name != policy_name:
+        return f"recorded with policy {demos.policy_name!r}, not {policy_name!r}"
+    return None
+
+
 def append_episode(
     path: str | os.PathLike[str], episode: Any, env_config: Any, policy_name: str, overwrite: bool = False
 ) -> int:
@@ -271,10 +280,9 @@ def append_episode(
     path = Path(path)
     if path.exists() and not overwrite:
         demos = Demonstrations.load(path)
-        if demos.metadata["env_config"] != _config_dict(env_config):
-            raise ValueError(f"{path}: recorded with a different env config; use overwrite or another file")
-        if demos.policy_name != policy_name:
-            raise ValueError(f"{path}: recorded with policy {demos.policy_name!r}, not {policy_name!r}")
+        refusal = append_refusal(demos, env_config, policy_name)
+        if refusal:
+            raise ValueError(f"{path}: {refusal}; use overwrite or another file")
         demos = demos.extend([episode])
     else:
         demos = Demonstrations.from_episodes([episode], env_config, policy_name)

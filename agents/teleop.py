@@ -173,19 +173,15 @@ def check_existing(path: Path, env_config: ShepherdConfig) -> str | None:
     checked before the window opens, so a mismatch never costs a played episode."""
     if not path.exists():
         return None
-    from agents.demonstrations import Demonstrations
+    from agents.demonstrations import Demonstrations, append_refusal
 
     try:
         demos = Demonstrations.load(path)
     except ValueError as exc:
         return f"{exc}; pass --overwrite to replace it"
-    if demos.env_config() != env_config:
-        return (
-            f"{path} was recorded with a different env config (e.g. --sheep/--max-steps); "
-            "use another --out or --overwrite"
-        )
-    if demos.policy_name != POLICY_NAME:
-        return f"{path} holds {demos.policy_name!r} demonstrations, not {POLICY_NAME!r}; use another --out or --overwrite"
+    refusal = append_refusal(demos, env_config, POLICY_NAME)
+    if refusal:
+        return f"{path} was {refusal}; use another --out or --overwrite"
     return None
 
 
