@@ -96,6 +96,15 @@ def has_checkpoint(directory: str | Path) -> bool:
     return (directory / "checkpoint.json").is_file() or (_old_path(directory) / "checkpoint.json").is_file()
 
 
+def remove_checkpoint(directory: str | Path) -> None:
+    """Delete the checkpoint in ``directory`` and its interrupted-swap fallback, if there is one."""
+    directory = Path(directory)
+    if has_checkpoint(directory):
+        for path in (directory, _old_path(directory)):
+            if path.exists():
+                shutil.rmtree(path)
+
+
 def _load_state(path: Path) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)

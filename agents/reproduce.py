@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from agents.checkpoint import remove_checkpoint
 from agents.evaluation import DEFAULT_TEST_EPISODES, DEFAULT_TEST_SEED, EvalResult, evaluate
 
 DEMONSTRATOR_LABEL = "Demonstrator (Strömbom heuristic)"
@@ -170,7 +171,7 @@ def reproduce(out: Path, cfg: ReproduceConfig, demos_path: Path | None = None, q
         mc_seeds = range(al_cfg.mc_seed, al_cfg.mc_seed + al_cfg.mc_episodes)
         if set(mc_seeds) & set(test_seeds):
             raise ValueError(f"AL-IRL Monte-Carlo seeds {mc_seeds} overlap the test seeds {test_seeds}")
-        _clear_checkpoint(ckpt["al-irl"])  # a fresh run: train_al_irl would otherwise resume it
+        remove_checkpoint(ckpt["al-irl"])  # a fresh run: train_al_irl would otherwise resume it
         # The actor starts from the BC baseline above (ALIRLConfig.bc_init) instead of a second BC fit.
         al = train_al_irl(demos, al_cfg, out_dir=ckpt["al-irl"], progress=progress,
                           bc_actor=bc.actor.state_dict() if al_cfg.bc_init else None)
@@ -272,18 +273,6 @@ def _al_irl_results(al: Any, al_cfg: Any, bc_epochs: int) -> dict[str, Any]:
             f"{chosen['success_rate']:.0%}, {chosen['mean_steps']:.1f} steps)"
         ),
     }
-
-
-def _clear_checkpoint(directory: Path) -> None:
-    """Remove an earlier run's checkpoint directory (and its interrupted-save fallback)."""
-    import shutil
-
-    from agents.checkpoint import has_checkpoint
-
-    if has_checkpoint(directory):
-        for path in (directory, directory.parent / f".{directory.name}.old"):
-            if path.exists():
-                shutil.rmtree(path)
 
 
 def cli_reproduce(args: argparse.Namespace) -> int:
