@@ -3,8 +3,8 @@
     python benchmarks/bench_eval.py [--episodes 50] [--num-envs 64] [--clock cpu|wall] [--json]
 
 Trains a small BC actor on Strömbom demonstrations (``--demos`` episodes, ``--epochs``
-epochs), then runs the same test episodes (seeds 5000, ...) of that actor, and of the
-Strömbom heuristic, once one after another on a single env (``rollout.run_episodes``, what
+epochs), then runs the same test episodes (seeds 5000, ...) of that actor, of the
+Strömbom heuristic and of the planner (the demonstrator: demonstrations and its noise floor), once one after another on a single env (``rollout.run_episodes``, what
 ``evaluate`` and the Monte-Carlo feature expectations ran before) and once in the batched
 env (``batch_rollout.run_batched_episodes``, what they run now); checks that the episodes
 are identical and prints the time of each and the speed-up. The script pins itself to one
@@ -33,6 +33,7 @@ from agents.rl.networks import ActorPolicy
 from shepherd_phys.batch_rollout import run_batched_episodes
 from shepherd_phys.config import make_config
 from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.planner import PlannerShepherd
 from shepherd_phys.policies import StrombomShepherd
 from shepherd_phys.rollout import Episode, run_episodes
 
@@ -88,6 +89,7 @@ def main() -> None:
     rows = [
         compare("bc", lambda: ActorPolicy(actor, name="bc"), config, args.episodes, args.num_envs, clock),
         compare("strombom", lambda: StrombomShepherd(config), config, args.episodes, args.num_envs, clock),
+        compare("planner", lambda: PlannerShepherd(config), config, args.episodes, args.num_envs, clock),
     ]
     if args.json:
         print(json.dumps({"core": core, "clock": args.clock, "rows": rows}, indent=2))

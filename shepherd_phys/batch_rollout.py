@@ -11,11 +11,12 @@ Policies it can drive (:func:`batchable`):
 
 - a policy with ``act_batch(obs) -> actions`` for a batch (B, 6) -> (B, 2), deterministic and
   without per-episode state (``agents.rl.networks.ActorPolicy``);
-- the built-in Strömbom heuristic and the random policy, one copy per paddock, each reset with
-  its episode's seed and reading its paddock's state as it reads the single env's.
+- the built-in policies of one dog (the planner, the team policy with one dog, the Strömbom
+  heuristic and the random policy), one copy per paddock, each reset with its episode's seed
+  and reading its paddock's state (sheep, dogs, target) as it reads the single env's.
 
-Everything else, e.g. the privileged planner (it saves and restores the single env's
-state) or several dogs, runs on the single env: :func:`rollout_episodes` picks.
+Everything else (a policy that reads more of the env, several dogs) runs on the single env:
+:func:`rollout_episodes` picks.
 """
 
 from __future__ import annotations
@@ -28,14 +29,16 @@ from tqdm.auto import tqdm
 
 from shepherd_phys.config import ShepherdConfig
 from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.planner import PlannerShepherd
 from shepherd_phys.policies import Policy, RandomPolicy, StrombomShepherd
 from shepherd_phys.rollout import CONTACT_NAMES, Episode, run_episodes
+from shepherd_phys.team import MultiShepherd
 from shepherd_phys.vector import ShepherdVectorEnv
 
 DEFAULT_NUM_ENVS = 64
 """Paddocks stepped at once (the batched env's fastest size at N = 10 on one core)."""
-_PER_PADDOCK = (StrombomShepherd, RandomPolicy)
-"""Policies that read only their paddock's state (sheep, dog, target, action space)."""
+_PER_PADDOCK = (PlannerShepherd, MultiShepherd, StrombomShepherd, RandomPolicy)
+"""Policies that read only their paddock's state (sheep, dogs, target, action space)."""
 
 
 class BatchPolicy(Protocol):
@@ -91,6 +94,10 @@ class _Paddock:
     @property
     def dog_position(self) -> np.ndarray:
         return self._vec._pos[self._i, self._vec._n]
+
+    @property
+    def dog_positions(self) -> np.ndarray:
+        return self._vec._pos[self._i, self._vec._n :]
 
 
 def run_batched_episodes(

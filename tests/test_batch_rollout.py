@@ -13,6 +13,7 @@ from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.planner import PlannerShepherd
 from shepherd_phys.policies import RandomPolicy, StrombomShepherd
 from shepherd_phys.rollout import run_episodes
+from shepherd_phys.team import MultiShepherd
 
 # A near target and a short time limit: episodes end by success and by truncation, at
 # different steps, so paddocks start new seeds while others still run.
@@ -64,11 +65,25 @@ def test_actor_episodes_match_the_single_env(num_envs):
     assert {e.terminated for e in single} == {True, False}  # both endings occur
 
 
-@pytest.mark.parametrize("make_policy", [lambda cfg: StrombomShepherd(cfg), lambda cfg: RandomPolicy()])
-def test_per_paddock_policies_match_the_single_env(make_policy):
-    batched = rollout_episodes(CONFIG, make_policy(CONFIG), 6, seed=3, progress=False, num_envs=4)
-    single = single_env_episodes(CONFIG, make_policy(CONFIG), 6, seed=3)
+@pytest.mark.parametrize("policy_class", [PlannerShepherd, MultiShepherd, StrombomShepherd, RandomPolicy])
+def test_per_paddock_policies_match_the_single_env(policy_class):
+    def make():
+        return RandomPolicy() if policy_class is RandomPolicy else policy_class(CONFIG)
+
+    assert batchable(make(), CONFIG)
+    batched = rollout_episodes(CONFIG, make(), 6, seed=3, progress=False, num_envs=4)
+    single = single_env_episodes(CONFIG, make(), 6, seed=3)
     assert_same_episodes(batched, single)
+
+
+def test_demonstrations_are_the_single_env_episodes():
+    from agents.data.demonstrations import Demonstrations, record_demonstrations
+
+    config = CONFIG.replace(max_steps=30)
+    demos = record_demonstrations(config, n_episodes=5, seed=7, progress=False)
+    single = single_env_episodes(config, PlannerShepherd(config), 5, seed=7)
+    assert_same_episodes(demos.episodes(), Demonstrations.from_episodes(single, config, "planner").episodes())
+    assert {e.terminated for e in single} == {True, False}  # both endings occur
 
 
 def test_evaluate_and_feature_expectations_run_batched_and_match_the_single_env():
@@ -86,11 +101,27 @@ def test_evaluate_and_feature_expectations_run_batched_and_match_the_single_env(
     np.testing.assert_array_equal(mu, feature_expectations(phi, single))
 
 
-def test_privileged_and_multi_dog_policies_stay_on_the_single_env():
-    assert not batchable(PlannerShepherd(CONFIG), CONFIG)
-    assert not batchable(actor_policy(), CONFIG.replace(n_dogs=2))
+class EnvReader:
+    """A policy that reads more of the env than a paddock shows (its step count)."""
+
+    name = "env-reader"
+
+    def reset(self, seed=None):
+        pass
+
+    def act(self, obs, env):
+        return np.array([np.cos(env.step_count), np.sin(env.step_count)], dtype=np.float32)
+
+
+def test_other_and_multi_dog_policies_stay_on_the_single_env():
+    two_dogs = CONFIG.replace(n_dogs=2)
+    assert not batchable(EnvReader(), CONFIG)
+    assert not batchable(actor_policy(), two_dogs)
+    assert not batchable(MultiShepherd(two_dogs), two_dogs)
     with pytest.raises(ValueError, match="batched"):
-        run_batched_episodes(CONFIG, PlannerShepherd(CONFIG), 2, seed=0)
-    planner = PlannerShepherd(CONFIG.replace(max_steps=15))
-    episodes = rollout_episodes(CONFIG.replace(max_steps=15), planner, 2, seed=0, progress=False)
-    assert_same_episodes(episodes, single_env_episodes(CONFIG.replace(max_steps=15), planner, 2, seed=0))
+        run_batched_episodes(CONFIG, EnvReader(), 2, seed=0)
+    short = CONFIG.replace(max_steps=15)
+    episodes = rollout_episodes(short, EnvReader(), 2, seed=0, progress=False)
+    assert_same_episodes(episodes, single_env_episodes(short, EnvReader(), 2, seed=0))
+    team = rollout_episodes(two_dogs.replace(max_steps=15), MultiShepherd(two_dogs), 2, seed=0, progress=False)
+    assert [e.actions.shape[1:] for e in team] == [(2, 2)] * 2  # one action per dog

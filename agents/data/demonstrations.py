@@ -263,17 +263,12 @@ def record_demonstrations(
     env_config: Any, policy: Any = None, n_episodes: int = 20, seed: int = 0, progress: bool = True
 ) -> Demonstrations:
     """Record ``n_episodes`` from ``policy`` (default: the planner, ``DEFAULT_DEMONSTRATOR``) on seeds
-    ``seed, seed+1, ...``."""
+    ``seed, seed+1, ...``, in a batched env when the policy can act there (the same episodes)."""
+    from shepherd_phys.batch_rollout import rollout_episodes
     from shepherd_phys.builtin import builtin_policy
-    from shepherd_phys.env import ShepherdEnv
-    from shepherd_phys.rollout import run_episodes
 
     policy = builtin_policy(DEFAULT_DEMONSTRATOR, env_config) if policy is None else policy
-    env = ShepherdEnv(env_config)
-    try:
-        episodes = run_episodes(env, policy, n_episodes, seed, progress=progress, desc=f"demos ({policy.name})")
-    finally:
-        env.close()
+    episodes = rollout_episodes(env_config, policy, n_episodes, seed, progress=progress, desc=f"demos ({policy.name})")
     return Demonstrations.from_episodes(episodes, env_config, policy.name)
 
 
