@@ -122,9 +122,11 @@ def test_flat_adam_matches_torch_adam():
 
 
 # -- the update ----------------------------------------------------------------------------
-def test_update_matches_autograd_reference():
-    """Critic step, actor step through the updated critic, Polyak update (as SB3 / CleanRL)."""
-    agent = make_agent(tau=0.1)
+@pytest.mark.parametrize("pre_activation_weight", [0.0, 0.5])
+def test_update_matches_autograd_reference(pre_activation_weight):
+    """Critic step, actor step through the updated critic (plus rlkit's pre-activation penalty
+    lambda * mean ||u||^2 when lambda > 0), Polyak update (as SB3 / CleanRL)."""
+    agent = make_agent(tau=0.1, pre_activation_weight=pre_activation_weight)
     cfg = agent.cfg
     nets = {}
     for name in ("actor", "critic", "actor_target", "critic_target"):
@@ -147,7 +149,9 @@ def test_update_matches_autograd_reference():
         F.mse_loss(nets["critic"](obs, actions), y).backward()
         c_opt.step()
         a_opt.zero_grad()
-        (-nets["critic"](obs, nets["actor"](obs)).mean()).backward()
+        pre_tanh = nets["actor"].net(obs * nets["actor"].obs_scale)
+        penalty = pre_activation_weight * pre_tanh.pow(2).sum(dim=1).mean()
+        (-nets["critic"](obs, nets["actor"](obs)).mean() + penalty).backward()
         a_opt.step()
         with torch.no_grad():
             for online, target in (("actor", "actor_target"), ("critic", "critic_target")):

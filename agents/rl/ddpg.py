@@ -76,6 +76,11 @@ class DDPGConfig:
     """Floor of epsilon (paper: decreased towards 0)."""
     updates_per_step: int = 1
     """Gradient updates per env step once learning has started."""
+    pre_activation_weight: float = 0.0
+    """Weight lambda of a penalty lambda * mean ||u||^2 on the actor's pre-tanh outputs u, added to
+    the actor loss -Q(s, pi(s)) (rlkit's DDPG ``policy_pre_activation_weight``). 0: the paper's
+    plain loss. A positive weight keeps u off tanh's flat tails, where the actor's gradient
+    vanishes and its actions stick to the corners of [-1, 1]^2 (four diagonal headings)."""
     seed: int = 0
     """Seeds network init, exploration and replay sampling; episode k resets the env with seed + k."""
     torch_threads: int = 1
@@ -106,6 +111,7 @@ class DDPGConfig:
             "epsilon_start": (0, 1),
             "epsilon_decay": (0, 1),
             "epsilon_min": (0, 1),
+            "pre_activation_weight": (0, 100),
         }
         for name, (low, high) in ranges.items():
             value = getattr(self, name)
@@ -329,6 +335,8 @@ class DDPG:
         critic_acts = self.critic.kernel.forward(torch.cat((obs_s, pi), 1))
         dq_dinput = self.critic.kernel.backward(critic_acts, self._actor_loss_grad, param_grads=False)
         grad_pre_tanh = dq_dinput[:, self.obs_dim :] * (1.0 - pi * pi)
+        if cfg.pre_activation_weight > 0.0:  # d/du of lambda * mean_batch ||u||^2
+            grad_pre_tanh.add_(actor_acts[-1], alpha=2.0 * cfg.pre_activation_weight / cfg.batch_size)
         self.actor.kernel.backward(actor_acts, grad_pre_tanh, param_grads=True)
         self.actor_opt.step()
 
