@@ -7,16 +7,21 @@ Prints both wall times and their ratio (target on a 2-core machine: Ray <= 0.55 
 The Ray time counts everything a sweep does: starting Ray and its workers, the tasks, writing
 every row and the tables (plots off); the Ray start is also printed on its own. The cells' CPU
 time shows how much of the cores the runs got: on a machine shared with other work, less than
-``cores x wall time``.
+``cores x wall time``. ``--pool`` also runs the cells on a plain process pool of one process
+per core (no Ray): the best a sweep of these cells can do on this machine, so the gap between
+the pool and Ray is Ray's own cost, and the gap between the pool and sequential / cores is
+the machine's (two busy cores run each cell more slowly than one).
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -40,6 +45,7 @@ def bench_spec(seeds: int) -> SweepSpec:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=64, help="seeds per grid point (default %(default)s)")
+    parser.add_argument("--pool", action="store_true", help="also time a plain process pool (no Ray)")
     args = parser.parse_args()
     import ray
 
@@ -54,6 +60,15 @@ def main() -> None:
     t0 = time.perf_counter()
     sequential = [run_cell(spec.job, c.fields, c.seed) for c in cells]
     t_seq = time.perf_counter() - t0
+
+    if args.pool:
+        t0 = time.perf_counter()
+        context = multiprocessing.get_context("spawn")  # fresh interpreters, as Ray's workers are
+        with ProcessPoolExecutor(os.cpu_count(), mp_context=context) as pool:
+            jobs = [pool.submit(run_cell, spec.job, c.fields, c.seed) for c in cells]
+            pooled = [job.result() for job in jobs]
+        t_pool = time.perf_counter() - t0
+        cpu_pool = sum(r["cpu_seconds"] for r in pooled)
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -80,6 +95,11 @@ def main() -> None:
         f"ratio Ray / sequential:     {t_ray / t_seq:7.3f}  (target <= 0.55: {'met' if t_ray <= 0.55 * t_seq else 'NOT met'})"
     )
     print(f"ratio without the Ray start: {(t_ray - t_init) / t_seq:6.3f}")
+    if args.pool:
+        print(
+            f"plain process pool, no Ray: {t_pool:7.1f} s  (cells' CPU time {cpu_pool:.1f} s; "
+            f"ratio to sequential {t_pool / t_seq:.3f}; Ray / pool {t_ray / t_pool:.3f})"
+        )
     print(f"rows identical to the sequential runs: {same}; load average {os.getloadavg()[0]:.2f} at end")
 
 
