@@ -70,9 +70,7 @@ def main() -> None:
         agent.learn(args.every, progress=False)
         done += args.every
         mu, success, steps = estimate(agent.policy())
-        with torch.no_grad():
-            actor = agent.actor.module
-            saturated = float((actor.net(demo_obs * actor.obs_scale).abs() > 3).float().mean())
+        saturated = agent.actor.module.saturation(demo_obs)
         print(
             f"{done:7d} steps: epsilon {agent.epsilon:.2f}, ||mu_E - mu|| {np.linalg.norm(mu_e - mu):6.2f}, "
             f"w . mu {w @ mu:6.2f}, saturated {saturated:.2f}, MC success {success:4.0%}, "

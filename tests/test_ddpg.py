@@ -106,6 +106,18 @@ def test_actor_policy_matches_torch_forward():
     assert policy.name == "test" and np.all(np.abs(expected) <= 1)
 
 
+def test_actor_saturation_counts_pre_tanh_outputs_beyond_the_threshold():
+    actor = Actor(2, 2, (4,), obs_scale=1.0)
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.zero_()
+        actor.net[-1].bias.copy_(torch.tensor([5.0, -2.0]))  # one output beyond +-3, one within
+    obs = torch.randn(7, 2)
+    assert actor.saturation(obs) == 0.5
+    assert actor.saturation(obs, threshold=1.0) == 1.0
+    assert actor.saturation(obs, threshold=6.0) == 0.0
+
+
 def test_flat_adam_matches_torch_adam():
     torch.manual_seed(0)
     ref = torch.randn(50, requires_grad=True)

@@ -59,6 +59,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from agents.bc import BCConfig
 from agents.data.demonstrations import Demonstrations
@@ -546,7 +547,8 @@ def train_al_irl(
         print(
             f"al-irl iteration {i}: t = {state.t[-1]:.3f}, ||mu_E - mu|| = {s['distance']:.3f}, "
             f"MC success {s['success_rate']:.0%}, steps {s['mean_steps']:.1f}, "
-            f"reward/action {s['reward_per_action']:.3f}",
+            f"reward/action {s['reward_per_action']:.3f}"
+            + (f", actor saturated {s['actor_saturation']:.0%}" if "actor_saturation" in s else ""),
             flush=True,
         )
         if out_dir is not None:
@@ -560,6 +562,7 @@ def train_al_irl(
             )
 
     network = Actor(*demos.sizes, cfg.ddpg.hidden, cfg.ddpg.obs_scale).network_spec()
+    demo_states = torch.as_tensor(demos.state_action_pairs()[0].reshape(-1, demos.sizes[0]), dtype=torch.float32)
     if loaded is None:
         mu0, stats0 = estimate(RandomPolicy())  # Algorithm 1, step 1
         mu_bar, theta, t = projection_init(mu_expert, mu0)
@@ -594,6 +597,7 @@ def train_al_irl(
         t0 = time.perf_counter()
         actor_state, mu, stats = _learn(agent, cfg, w, estimate, progress)
         stats["ddpg_seconds"] = time.perf_counter() - t0
+        stats["actor_saturation"] = agent.actor.module.saturation(demo_states)  # the chosen snapshot's
         mu_bar, theta, t = projection_step(mu_expert, state.mu_bar, mu)
         state.mus.append(mu)
         state.thetas.append(theta)

@@ -49,6 +49,13 @@ class Actor(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net(obs * self.obs_scale))
 
+    def saturation(self, obs: torch.Tensor, threshold: float = 3.0) -> float:
+        """The share of pre-tanh outputs beyond +-``threshold`` on observations ``obs`` (B, obs_dim):
+        where tanh is flat (1 - tanh(3)^2 < 0.01), the actor's gradient vanishes and its actions sit
+        at the corners of [-1, 1]^d."""
+        with torch.no_grad():
+            return float((self.net(obs * self.obs_scale).abs() > threshold).float().mean())
+
     def network_spec(self) -> dict[str, Any]:
         """JSON-able constructor arguments (the checkpoint's ``network`` block)."""
         return {
