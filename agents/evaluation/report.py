@@ -154,15 +154,31 @@ def _table(rows: list[tuple[str, dict[str, Any]]]) -> str:
 
 def _iterations(al: dict[str, Any]) -> list[str]:
     """The per-iteration table of one AL-IRL run."""
+
+    def saturation(h: dict[str, Any]) -> str:
+        return f"{100 * h['actor_saturation']:.0f} %" if "actor_saturation" in h else "–"
+
     return [
-        "| AL-IRL iteration | t = ‖μ_E − μ̄‖ | ‖μ_E − μ(π_i)‖ | Monte-Carlo success | Monte-Carlo steps |",
-        "|---|---|---|---|---|",
+        "| AL-IRL iteration | t = ‖μ_E − μ̄‖ | ‖μ_E − μ(π_i)‖ | Monte-Carlo success | Monte-Carlo steps "
+        "| actor saturated |",
+        "|---|---|---|---|---|---|",
         *(
             f"| {i}{' (random π₀)' if i == 0 else ''}{' ← returned' if i == al['chosen'] else ''} | {t:.3f} "
-            f"| {h['distance']:.3f} | {100 * h['success_rate']:.0f} % | {h['mean_steps']:.1f} |"
+            f"| {h['distance']:.3f} | {100 * h['success_rate']:.0f} % | {h['mean_steps']:.1f} | {saturation(h)} |"
             for i, (t, h) in enumerate(zip(al["t"], al["history"]))
         ),
     ]
+
+
+def _noise_floor(name: str, fl: dict[str, Any]) -> str:
+    """One variant's noise-floor line."""
+    return (
+        f"- Noise floor of the {name}'s μ estimators, measured on the demonstrator ({fl['demonstrator']}) itself: "
+        f"‖μ_E − μ(demonstrator)‖ = {fl['expert_vs_mc']:.2f} with μ(demonstrator) estimated exactly as AL-IRL "
+        f"estimates μ(π_i) ({fl['mc_episodes']} Monte-Carlo episodes, seeds {fl['seeds'][0][0]}..{fl['seeds'][0][1]}), "
+        f"and {fl['mc_vs_mc']:.2f} between two such estimates on disjoint seeds. A policy that behaves exactly "
+        f"like the demonstrator is that far from μ_E (dashed red line in Fig. 3)."
+    )
 
 
 def render_report(results: dict[str, Any]) -> str:
@@ -214,15 +230,9 @@ def render_report(results: dict[str, Any]) -> str:
         f"- Hybrid AL-IRL: {al['summary']}",
         *([f"- AL-IRL as published (pure): {pure['summary']}"] if pure else []),
         *(
-            [
-                f"- Noise floor of the μ estimators, measured on the demonstrator ({fl['demonstrator']}) itself: "
-                f"‖μ_E − μ(demonstrator)‖ = {fl['expert_vs_mc']:.2f} with μ(demonstrator) estimated exactly as AL-IRL "
-                f"estimates μ(π_i) ({fl['mc_episodes']} Monte-Carlo episodes, seeds {fl['seeds'][0][0]}..{fl['seeds'][0][1]}), "
-                f"and {fl['mc_vs_mc']:.2f} between two such estimates on disjoint seeds. A policy that behaves exactly "
-                f"like the demonstrator is that far from μ_E (dashed red line in Fig. 3)."
-            ]
-            if (fl := al.get("noise_floor"))
-            else []
+            _noise_floor(name, fl)
+            for name, run in (("hybrid", al), ("pure variant", pure or {}))
+            if (fl := run.get("noise_floor"))
         ),
         "",
         "Hybrid AL-IRL:",
