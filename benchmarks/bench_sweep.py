@@ -1,7 +1,7 @@
 """Sweep speed-up: the same (cell, seed) runs one after another in this process, then as a
 ``shepherd-phys sweep`` on a local Ray using every core, in one run.
 
-    python benchmarks/bench_sweep.py [--seeds 64]
+    python benchmarks/bench_sweep.py [--seeds 64] [--pool] [--only sequential|pool|ray]
 
 Prints both wall times and their ratio (target on a 2-core machine: Ray <= 0.55 x sequential).
 The Ray time counts everything a sweep does: starting Ray and its workers, the tasks, writing
@@ -42,33 +42,26 @@ def bench_spec(seeds: int) -> SweepSpec:
     )
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=64, help="seeds per grid point (default %(default)s)")
-    parser.add_argument("--pool", action="store_true", help="also time a plain process pool (no Ray)")
-    args = parser.parse_args()
-    import ray
-
-    spec = bench_spec(args.seeds)
-    cells = expand(spec)
-    print(
-        f"{len(cells)} runs ({len(cells) // args.seeds} grid points x {args.seeds} seeds); "
-        f"{os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} at start; "
-        f"{time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}"
-    )
-
+def sequential(spec: SweepSpec, cells: list) -> tuple[float, list[dict]]:
+    """Every (cell, seed) one after another in this process: (wall seconds, rows)."""
     t0 = time.perf_counter()
-    sequential = [run_cell(spec.job, c.fields, c.seed) for c in cells]
-    t_seq = time.perf_counter() - t0
+    rows = [run_cell(spec.job, c.fields, c.seed) for c in cells]
+    return time.perf_counter() - t0, rows
 
-    if args.pool:
-        t0 = time.perf_counter()
-        context = multiprocessing.get_context("spawn")  # fresh interpreters, as Ray's workers are
-        with ProcessPoolExecutor(os.cpu_count(), mp_context=context) as pool:
-            jobs = [pool.submit(run_cell, spec.job, c.fields, c.seed) for c in cells]
-            pooled = [job.result() for job in jobs]
-        t_pool = time.perf_counter() - t0
-        cpu_pool = sum(r["cpu_seconds"] for r in pooled)
+
+def pool(spec: SweepSpec, cells: list) -> tuple[float, list[dict]]:
+    """The same on a plain process pool of one fresh interpreter per core (as Ray's workers are)."""
+    t0 = time.perf_counter()
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(os.cpu_count(), mp_context=context) as executor:
+        jobs = [executor.submit(run_cell, spec.job, c.fields, c.seed) for c in cells]
+        rows = [job.result() for job in jobs]
+    return time.perf_counter() - t0, rows
+
+
+def on_ray(spec: SweepSpec) -> tuple[float, float, list[dict]]:
+    """The same as a ``shepherd-phys sweep`` on a new local Ray: (wall seconds, of which Ray start, rows)."""
+    import ray
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -78,18 +71,48 @@ def main() -> None:
             outcome = run_sweep(spec, Path(tmp) / "sweep", progress=False, plots=False)
         finally:
             ray.shutdown()
-        t_ray = time.perf_counter() - t0
+        return time.perf_counter() - t0, t_init, outcome.rows
 
+
+def cpu(rows: list[dict]) -> float:
+    return sum(r["cpu_seconds"] for r in rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=64, help="seeds per grid point (default %(default)s)")
+    parser.add_argument("--pool", action="store_true", help="also time a plain process pool (no Ray)")
+    parser.add_argument(
+        "--only",
+        choices=("sequential", "pool", "ray"),
+        help="run just this way and print its time (for timing whole processes, pair by pair, from outside)",
+    )
+    args = parser.parse_args()
+    spec = bench_spec(args.seeds)
+    cells = expand(spec)
+    if args.only:
+        t = {"sequential": lambda: sequential(spec, cells)[0], "pool": lambda: pool(spec, cells)[0]}.get(
+            args.only, lambda: on_ray(spec)[0]
+        )()
+        print(f"{args.only}: {len(cells)} runs in {t:.1f} s")
+        return
+    print(
+        f"{len(cells)} runs ({len(cells) // args.seeds} grid points x {args.seeds} seeds); "
+        f"{os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} at start; "
+        f"{time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}"
+    )
+    t_seq, seq_rows = sequential(spec, cells)
+    if args.pool:
+        t_pool, pool_rows = pool(spec, cells)
+    t_ray, t_init, ray_rows = on_ray(spec)
     same = all(
         r["mean_steps"] == s["mean_steps"] and r["success_rate"] == s["success_rate"]
-        for r, s in zip(outcome.rows, sequential)
+        for r, s in zip(ray_rows, seq_rows)
     )
-    cpu_seq = sum(r["cpu_seconds"] for r in sequential)
-    cpu_ray = sum(r["cpu_seconds"] for r in outcome.rows)
-    print(f"sequential (one process):   {t_seq:7.1f} s  (cells' CPU time {cpu_seq:.1f} s)")
+    print(f"sequential (one process):   {t_seq:7.1f} s  (cells' CPU time {cpu(seq_rows):.1f} s)")
     print(
         f"sweep on local Ray:         {t_ray:7.1f} s  (of which Ray start {t_init:.1f} s; "
-        f"cells' CPU time {cpu_ray:.1f} s, {cpu_ray / (t_ray - t_init):.2f} cores busy on average)"
+        f"cells' CPU time {cpu(ray_rows):.1f} s, {cpu(ray_rows) / (t_ray - t_init):.2f} cores busy on average)"
     )
     print(
         f"ratio Ray / sequential:     {t_ray / t_seq:7.3f}  (target <= 0.55: {'met' if t_ray <= 0.55 * t_seq else 'NOT met'})"
@@ -97,7 +120,7 @@ def main() -> None:
     print(f"ratio without the Ray start: {(t_ray - t_init) / t_seq:6.3f}")
     if args.pool:
         print(
-            f"plain process pool, no Ray: {t_pool:7.1f} s  (cells' CPU time {cpu_pool:.1f} s; "
+            f"plain process pool, no Ray: {t_pool:7.1f} s  (cells' CPU time {cpu(pool_rows):.1f} s; "
             f"ratio to sequential {t_pool / t_seq:.3f}; Ray / pool {t_ray / t_pool:.3f})"
         )
     print(f"rows identical to the sequential runs: {same}; load average {os.getloadavg()[0]:.2f} at end")
