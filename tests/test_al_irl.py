@@ -105,6 +105,25 @@ def test_resume_continues_from_the_checkpoint(tiny_run) -> None:
         train_al_irl(demos, dataclasses.replace(cfg, k=9), out / "ckpt", progress=False)
 
 
+def test_resume_reads_a_checkpoint_saved_before_newer_config_fields(tiny_run) -> None:
+    demos, cfg, out, result, _ = tiny_run
+    old = out / "ckpt_old"
+    shutil.copytree(out / "ckpt", old)
+    header = json.loads((old / "checkpoint.json").read_text())
+    del header["config"]["success_guard"], header["config"]["ddpg"]["pre_activation_weight"]  # added later
+    (old / "checkpoint.json").write_text(json.dumps(header))
+    again = train_al_irl(demos, cfg, old, progress=False)
+    assert again.t == pytest.approx(result.t)
+    header["config"]["ddpg"]["pre_activation_weight"] = 0.5  # a run with another setting is not resumed
+    (old / "checkpoint.json").write_text(json.dumps(header))
+    with pytest.raises(ValueError, match="different config"):
+        train_al_irl(demos, cfg, old, progress=False)
+    header["config"]["no_such_field"] = 1
+    (old / "checkpoint.json").write_text(json.dumps(header))
+    with pytest.raises(ValueError, match="unreadable config"):
+        train_al_irl(demos, cfg, old, progress=False)
+
+
 def test_noise_floor_is_zero_when_the_demos_are_the_mc_episodes(tiny_run) -> None:
     from agents.irl.al_irl import noise_floor
     from shepherd_phys.planner import PlannerShepherd

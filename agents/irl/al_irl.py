@@ -397,8 +397,14 @@ def _load_state(out_dir: Path, cfg: ALIRLConfig) -> tuple[_State, RBFFeatureMap]
     if not has_checkpoint(out_dir):
         return None
     ckpt = load_checkpoint(out_dir, expected_kind="al-irl")
-    saved, wanted = dict(ckpt.meta.get("config") or {}), json.loads(json.dumps(cfg.to_dict()))
-    saved.pop("max_iterations", None), wanted.pop("max_iterations")  # a run may be extended
+    try:  # a field added since the run was saved takes its default, which keeps the old behaviour
+        saved = json.loads(json.dumps(ALIRLConfig.from_dict(ckpt.meta.get("config") or {}).to_dict()))
+    except (TypeError, ValueError, KeyError) as exc:
+        raise ValueError(
+            f"{out_dir}: holds an AL-IRL run with an unreadable config ({exc}); use another --out"
+        ) from exc
+    wanted = json.loads(json.dumps(cfg.to_dict()))
+    saved.pop("max_iterations"), wanted.pop("max_iterations")  # a run may be extended
     if saved != wanted:
         raise ValueError(f"{out_dir}: holds an AL-IRL run with a different config; use another --out")
     irl = ckpt.arrays["irl"]
