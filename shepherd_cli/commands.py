@@ -290,7 +290,7 @@ def train_ddpg(args: argparse.Namespace) -> int:
 
 def train_al_irl(args: argparse.Namespace) -> int:
     """``shepherd-phys train al-irl --demos SOURCE --out DIR [--seed S] [--resume] [--pure] [--bc DIR]
-    [--iterations N] [--ddpg-steps N] [--mc-episodes N] [--log PATH.json]``."""
+    [--iterations N] [--ddpg-steps N] [--mc-episodes N] [--pre-activation-weight LAMBDA] [--log PATH.json]``."""
     import dataclasses
 
     from agents.bc import load_bc_actor_state
@@ -302,10 +302,13 @@ def train_al_irl(args: argparse.Namespace) -> int:
     config = al_irl.config()
     base = config.pure() if getattr(args, "pure", False) else config()
     # --seed moves every seeded part: K-means, BC and DDPG (whose episode seeds stay clear of demos and tests)
+    ddpg_overrides: dict[str, Any] = {"seed": base.ddpg.seed + args.seed}
+    if getattr(args, "pre_activation_weight", None) is not None:
+        ddpg_overrides["pre_activation_weight"] = args.pre_activation_weight
     overrides: dict[str, Any] = {
         "seed": args.seed,
         "bc": dataclasses.replace(base.bc, seed=base.bc.seed + args.seed),
-        "ddpg": dataclasses.replace(base.ddpg, seed=base.ddpg.seed + args.seed),
+        "ddpg": dataclasses.replace(base.ddpg, **ddpg_overrides),
     }
     for flag, name in (("iterations", "max_iterations"), ("ddpg_steps", "ddpg_steps"), ("mc_episodes", "mc_episodes")):
         if getattr(args, flag, None) is not None:

@@ -50,6 +50,17 @@ def positive_float(text: str) -> float:
     return value
 
 
+def non_negative_float(text: str) -> float:
+    """A finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def _add_env_args(
     p: argparse.ArgumentParser, sheep_default: int | None = 10, preset_default: str | None = "open"
 ) -> None:
@@ -125,6 +136,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=count, default=None, help="maximum IRL iterations (default: ALIRLConfig's)")
     p.add_argument("--ddpg-steps", type=count, default=None, help="DDPG steps per iteration (default: ALIRLConfig's)")
     p.add_argument("--mc-episodes", type=count, default=None, help="Monte-Carlo episodes per mu estimate")
+    p.add_argument(
+        "--pre-activation-weight",
+        type=non_negative_float,
+        default=None,
+        metavar="LAMBDA",
+        help="penalty LAMBDA * mean ||u||^2 on the DDPG actor's pre-tanh outputs (default: 0, off; NOTES.md)",
+    )
     p.add_argument("--log", default=None, metavar="PATH.json", help="write the per-iteration log here")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler="shepherd_cli.commands:train_al_irl", out_kind="checkpoint")

@@ -231,3 +231,26 @@ def test_selection_margin_picks_the_most_successful_then_fastest_policy_near_the
     assert state(2.0, every).chosen == 1  # within 2 of 3.905: iterations 1 and 4; 1 is faster
     assert state(2.0, [0.0, 0.9, 1.0, 1.0, 1.0]).chosen == 4  # success first
     assert state(10.0, every).chosen == 1 and state(2.0, every).best_actor == {"i": 1}
+
+
+def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, monkeypatch) -> None:
+    import agents.irl.al_irl as al_irl
+    from shepherd_cli.main import main
+
+    demos, *_ = tiny_run
+    demos.save(tmp_path / "demos.npz")
+    seen = {}
+
+    def fake_train(demonstrations, cfg, out, **kwargs):
+        seen["cfg"] = cfg
+        return dataclasses.make_dataclass("Result", ["chosen", "wall_time"])(1, 0.0)
+
+    monkeypatch.setattr(al_irl, "train_al_irl", fake_train)
+    argv = ["train", "al-irl", "--demos", str(tmp_path / "demos.npz"), "--out", str(tmp_path / "ck"), "--pure"]
+    assert main([*argv, "--seed", "2", "--pre-activation-weight", "0.25", "--iterations", "6"]) == 0
+    cfg, pure = seen["cfg"], ALIRLConfig.pure()
+    assert cfg.ddpg.pre_activation_weight == 0.25 and cfg.ddpg.seed == pure.ddpg.seed + 2
+    assert cfg.max_iterations == 6 and cfg.seed == 2
+    assert dataclasses.replace(cfg, seed=0, max_iterations=pure.max_iterations, ddpg=pure.ddpg, bc=pure.bc) == pure
+    assert main([*argv[:-1], "--out", str(tmp_path / "ck2")]) == 0  # without the flag: the default, off
+    assert seen["cfg"].ddpg.pre_activation_weight == 0.0 and not seen["cfg"].goal_feature
