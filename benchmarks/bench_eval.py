@@ -3,9 +3,10 @@
     python benchmarks/bench_eval.py [--episodes 50] [--num-envs 64] [--clock cpu|wall] [--json]
 
 Trains a small BC actor on Strömbom demonstrations (``--demos`` episodes, ``--epochs``
-epochs), then runs the same test episodes (seeds 5000, ...) of that actor, of the
-Strömbom heuristic and of the planner (the demonstrator: demonstrations and its noise floor), once one after another on a single env (``rollout.run_episodes``, what
-``evaluate`` and the Monte-Carlo feature expectations ran before) and once in the batched
+epochs), then runs the same test episodes (seeds 5000, ...) of that actor, of the Strömbom
+heuristic and of the planner (the demonstrator: demonstrations and its noise floor), once
+one after another on a single env (``rollout.run_episodes``, what ``evaluate``, the
+Monte-Carlo feature expectations and the demonstrations ran before) and once in the batched
 env (``batch_rollout.run_batched_episodes``, what they run now); checks that the episodes
 are identical and prints the time of each and the speed-up. The script pins itself to one
 core and one thread; ``--clock cpu`` (the default) times this process's CPU time.
