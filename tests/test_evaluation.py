@@ -95,7 +95,7 @@ def test_builtin_policies_load() -> None:
 
 
 def test_figures_are_written(tmp_path: Path) -> None:
-    from agents.evaluation.plots import plot_bc_loss, plot_t_curve, plot_trajectories
+    from agents.evaluation.plots import plot_bc_loss, plot_saturation, plot_t_curve, plot_trajectories
 
     cfg = make_config("gate")
     ep = _episode([0.1] * 30, True, 5000)
@@ -103,10 +103,21 @@ def test_figures_are_written(tmp_path: Path) -> None:
         plot_bc_loss({"train": np.exp(-np.arange(50) / 10) + 0.1}, tmp_path / "fig2.png"),
         plot_t_curve([40.0, 12.0, 5.0, 2.5], tmp_path / "fig3.png"),
         plot_trajectories({"A": ep, "B": ep}, cfg, tmp_path / "fig4.png"),
+        plot_saturation(
+            {
+                "seed 0": [
+                    {"success_rate": 0.0, "mean_steps": 1000.0},  # pi_0: no actor, skipped
+                    {"success_rate": 1.0, "mean_steps": 232.8, "actor_saturation": 0.29},
+                    {"success_rate": 0.0, "mean_steps": 1000.0, "actor_saturation": 0.74},
+                ]
+            },
+            tmp_path / "saturation.png",
+        ),
     ]
     for path in paths:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig2.png", "fig3.png", "fig4.png"]  # no temp files
+    names = ["fig2.png", "fig3.png", "fig4.png", "saturation.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == names  # no temp files
 
 
 def test_evaluate_cli_json_on_three_strombom_episodes(tmp_path: Path) -> None:

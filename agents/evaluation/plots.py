@@ -1,5 +1,5 @@
 """The paper's figures as PNG files: BC loss (Fig. 2), t per AL-IRL iteration (Fig. 3), trajectories (Fig. 4),
-and the learned AL-IRL reward over the paddock per iteration.
+the learned AL-IRL reward over the paddock per iteration, and the AL-IRL actors' saturation.
 
 Matplotlib is imported lazily and used through its object-oriented API on the Agg canvas
 (no pyplot, no global state, no display needed). Every PNG is written atomically.
@@ -94,6 +94,30 @@ def plot_t_curve(
     ax.set_xticks(iterations)
     ax.set_ylim(bottom=0)
     ax.set_title("Distance to the demonstrator's feature expectation")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return save_figure(fig, path)
+
+
+def plot_saturation(runs: Mapping[str, Sequence[Mapping[str, Any]]], path: str | os.PathLike[str]) -> Path:
+    """Each AL-IRL iteration's policy as a point: its actor's saturation (``actor_saturation``:
+    the share of pre-tanh outputs beyond +-3 on the demonstrated states) against its Monte-Carlo
+    steps, filled where it herds (Monte-Carlo success >= 90 %); ``runs`` maps a run's name to its
+    per-iteration log (``history``; entries without a saturation, e.g. pi_0, are skipped)."""
+    fig = new_figure(6, 4)
+    ax = fig.add_subplot()
+    for k, (name, history) in enumerate(runs.items()):
+        rows = [h for h in history if "actor_saturation" in h]
+        saturation = np.array([h["actor_saturation"] for h in rows], dtype=np.float64)
+        steps = np.array([h["mean_steps"] for h in rows], dtype=np.float64)
+        herds = np.array([h["success_rate"] >= 0.9 for h in rows], dtype=np.bool_)
+        colour = f"C{k}"
+        ax.scatter(100 * saturation[herds], steps[herds], color=colour, label=name)
+        ax.scatter(100 * saturation[~herds], steps[~herds], facecolors="none", edgecolors=colour)
+    ax.set_xlabel("actor saturated (% of pre-tanh outputs beyond ±3 on demonstrated states)")
+    ax.set_ylabel("Monte-Carlo steps per episode")
+    ax.set_title("AL-IRL iterations (filled: herds, ≥ 90 % success; hollow: fails)")
+    ax.set_xlim(-2, 102)
     ax.grid(True, alpha=0.3)
     ax.legend()
     return save_figure(fig, path)
