@@ -660,10 +660,9 @@ def noise_floor(
     floor is above it.
     """
     env_config = demos.env_config()
-    args = (feature_map, cfg.mc_episodes)
-    tail = (cfg.gamma, cfg.absorbing_goal, progress, cfg.goal_feature)
-    mu_a, _ = policy_feature_expectations(env_config, demonstrator, *args, cfg.mc_seed, *tail)
-    mu_b, _ = policy_feature_expectations(env_config, demonstrator, *args, cfg.mc_seed + 10_000, *tail)
+    other_seeds = dataclasses.replace(cfg, mc_seed=cfg.mc_seed + 10_000)
+    mu_a, _ = monte_carlo_mu(env_config, demonstrator, feature_map, cfg, progress)
+    mu_b, _ = monte_carlo_mu(env_config, demonstrator, feature_map, other_seeds, progress)
     return {
         "expert_vs_mc": float(np.linalg.norm(mu_expert - mu_a)),
         "mc_vs_mc": float(np.linalg.norm(mu_a - mu_b)),
