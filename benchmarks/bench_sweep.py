@@ -91,9 +91,12 @@ def main() -> None:
     spec = bench_spec(args.seeds)
     cells = expand(spec)
     if args.only:
-        t = {"sequential": lambda: sequential(spec, cells)[0], "pool": lambda: pool(spec, cells)[0]}.get(
-            args.only, lambda: on_ray(spec)[0]
-        )()
+        if args.only == "sequential":
+            t = sequential(spec, cells)[0]
+        elif args.only == "pool":
+            t = pool(spec, cells)[0]
+        else:
+            t = on_ray(spec)[0]
         print(f"{args.only}: {len(cells)} runs in {t:.1f} s")
         return
     print(

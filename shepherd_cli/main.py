@@ -39,26 +39,27 @@ def seed(text: str) -> int:
     return _integer(text, 0, MAX_SEED, f"seeds are integers in 0..{MAX_SEED}")
 
 
-def positive_float(text: str) -> float:
-    """A finite number > 0."""
+def _finite(text: str, low: float, strict: bool) -> float:
+    """``text`` as a finite number above ``low`` (or at least ``low`` unless ``strict``);
+    ``ArgumentTypeError`` stating the rule otherwise."""
+    rule = f"must be a finite number {'>' if strict else '>='} {low:g}"
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+        raise argparse.ArgumentTypeError(f"{rule}, got {text!r}") from None
+    if not (math.isfinite(value) and (value > low if strict else value >= low)):
+        raise argparse.ArgumentTypeError(f"{rule}, got {text}")
     return value
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0."""
+    return _finite(text, 0.0, strict=True)
 
 
 def non_negative_float(text: str) -> float:
     """A finite number >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return value
+    return _finite(text, 0.0, strict=False)
 
 
 def _add_env_args(
