@@ -290,7 +290,8 @@ def train_ddpg(args: argparse.Namespace) -> int:
 
 def train_al_irl(args: argparse.Namespace) -> int:
     """``shepherd-phys train al-irl --demos SOURCE --out DIR [--seed S] [--resume] [--pure] [--bc DIR]
-    [--iterations N] [--ddpg-steps N] [--mc-episodes N] [--pre-activation-weight LAMBDA] [--log PATH.json]``."""
+    [--iterations N] [--ddpg-steps N] [--mc-episodes N] [--pre-activation-weight LAMBDA] [--background-radius R]
+    [--log PATH.json]``."""
     import dataclasses
 
     from agents.bc import load_bc_actor_state
@@ -310,7 +311,12 @@ def train_al_irl(args: argparse.Namespace) -> int:
         "bc": dataclasses.replace(base.bc, seed=base.bc.seed + args.seed),
         "ddpg": dataclasses.replace(base.ddpg, **ddpg_overrides),
     }
-    for flag, name in (("iterations", "max_iterations"), ("ddpg_steps", "ddpg_steps"), ("mc_episodes", "mc_episodes")):
+    for flag, name in (
+        ("iterations", "max_iterations"),
+        ("ddpg_steps", "ddpg_steps"),
+        ("mc_episodes", "mc_episodes"),
+        ("background_radius", "background_radius"),
+    ):
         if getattr(args, flag, None) is not None:
             overrides[name] = getattr(args, flag)
     cfg = dataclasses.replace(base, **overrides)

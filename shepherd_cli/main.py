@@ -144,6 +144,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="LAMBDA",
         help="penalty LAMBDA * mean ||u||^2 on the DDPG actor's pre-tanh outputs (default: 0, off; NOTES.md)",
     )
+    p.add_argument(
+        "--background-radius",
+        type=non_negative_float,
+        default=None,
+        metavar="R",
+        help="a background feature for states farther than about R sigma from every RBF centre "
+        "(default: ALIRLConfig's; 0: none; NOTES.md)",
+    )
     p.add_argument("--log", default=None, metavar="PATH.json", help="write the per-iteration log here")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler="shepherd_cli.commands:train_al_irl", out_kind="checkpoint")

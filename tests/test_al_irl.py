@@ -79,6 +79,11 @@ def test_two_iterations_end_to_end(tiny_run) -> None:
     assert result.chosen == 1 + int(np.argmin(result.distances[1:]))
     log = json.loads((out / "log.json").read_text())
     assert log["t"] == pytest.approx(result.t) and len(log["history"]) == 3
+    for i in (1, 2):  # each iteration's reward, applied to its policy and to the demonstrations
+        w = result.thetas[i - 1] / np.linalg.norm(result.thetas[i - 1])
+        h = log["history"][i]
+        assert h["reward_policy"] == pytest.approx(w @ result.mus[i])
+        assert h["reward_demonstrator"] == pytest.approx(w @ result.mu_expert)
     policy = load_policy(f"al-irl:{out / 'ckpt'}", env_config)
     obs = demos.observations[:1][0]
     np.testing.assert_allclose(policy.act(obs, None), result.policy().act(obs, None), rtol=1e-6)
@@ -111,6 +116,7 @@ def test_resume_reads_a_checkpoint_saved_before_newer_config_fields(tiny_run) ->
     shutil.copytree(out / "ckpt", old)
     header = json.loads((old / "checkpoint.json").read_text())
     del header["config"]["success_guard"], header["config"]["ddpg"]["pre_activation_weight"]  # added later
+    del header["config"]["background_radius"]
     (old / "checkpoint.json").write_text(json.dumps(header))
     again = train_al_irl(demos, cfg, old, progress=False)
     assert again.t == pytest.approx(result.t)
@@ -247,10 +253,33 @@ def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, m
 
     monkeypatch.setattr(al_irl, "train_al_irl", fake_train)
     argv = ["train", "al-irl", "--demos", str(tmp_path / "demos.npz"), "--out", str(tmp_path / "ck"), "--pure"]
-    assert main([*argv, "--seed", "2", "--pre-activation-weight", "0.25", "--iterations", "6"]) == 0
+    flags = ["--seed", "2", "--pre-activation-weight", "0.25", "--iterations", "6", "--background-radius", "1.5"]
+    assert main([*argv, *flags]) == 0
     cfg, pure = seen["cfg"], ALIRLConfig.pure()
     assert cfg.ddpg.pre_activation_weight == 0.25 and cfg.ddpg.seed == pure.ddpg.seed + 2
-    assert cfg.max_iterations == 6 and cfg.seed == 2
-    assert dataclasses.replace(cfg, seed=0, max_iterations=pure.max_iterations, ddpg=pure.ddpg, bc=pure.bc) == pure
+    assert cfg.max_iterations == 6 and cfg.seed == 2 and cfg.background_radius == 1.5
+    same = dataclasses.replace(
+        cfg,
+        seed=0,
+        max_iterations=pure.max_iterations,
+        ddpg=pure.ddpg,
+        bc=pure.bc,
+        background_radius=pure.background_radius,
+    )
+    assert same == pure
     assert main([*argv[:-1], "--out", str(tmp_path / "ck2")]) == 0  # without the flag: the default, off
     assert seen["cfg"].ddpg.pre_activation_weight == 0.0 and not seen["cfg"].goal_feature
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"background_radius": -1.0}, "background_radius must be finite"),
+        ({"background_radius": float("nan")}, "background_radius must be finite"),
+        ({"background_radius": 2.0, "normalised_features": False}, "needs normalised_features"),
+        ({"sigma_scale": 0.0}, "sigma_scale must be finite"),
+    ],
+)
+def test_config_refuses_feature_settings_that_cannot_work(overrides, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        ALIRLConfig(**overrides)

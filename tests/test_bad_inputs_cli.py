@@ -69,13 +69,14 @@ def test_seeds_must_be_non_negative_integers(prefix, value, capsys, tmp_path, mo
     assert "--seed" in line and value in line and f"0..{MAX_SEED}" in line
 
 
+@pytest.mark.parametrize("flag", ["--pre-activation-weight", "--background-radius"])
 @pytest.mark.parametrize("value", ["-1", "-0.5", "nan", "inf", "strong"])
-def test_penalty_weights_must_be_finite_and_non_negative(value, capsys, tmp_path, monkeypatch):
+def test_al_irl_weights_must_be_finite_and_non_negative(flag, value, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    argv = ["train", "al-irl", "--demos", "d.npz", "--out", "ck", "--pre-activation-weight", value]
+    argv = ["train", "al-irl", "--demos", "d.npz", "--out", "ck", flag, value]
     assert _exit_code(argv) == 2
     line = _error_line(capsys)
-    assert "--pre-activation-weight" in line and value in line and ">= 0" in line
+    assert flag in line and value in line and ">= 0" in line
     assert list(tmp_path.iterdir()) == []
 
 

@@ -95,7 +95,13 @@ def test_builtin_policies_load() -> None:
 
 
 def test_figures_are_written(tmp_path: Path) -> None:
-    from agents.evaluation.plots import plot_bc_loss, plot_saturation, plot_t_curve, plot_trajectories
+    from agents.evaluation.plots import (
+        plot_bc_loss,
+        plot_reward_sources,
+        plot_saturation,
+        plot_t_curve,
+        plot_trajectories,
+    )
 
     cfg = make_config("gate")
     ep = _episode([0.1] * 30, True, 5000)
@@ -113,10 +119,20 @@ def test_figures_are_written(tmp_path: Path) -> None:
             },
             tmp_path / "saturation.png",
         ),
+        plot_reward_sources(
+            {
+                "seed 0": [
+                    {"distance": 1.5, "reward_ratio": 1.02, "success_rate": 1.0},
+                    {"distance": 13.9, "reward_ratio": 4.7, "success_rate": 0.0},
+                ]
+            },
+            1.0,
+            tmp_path / "sources.png",
+        ),
     ]
     for path in paths:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    names = ["fig2.png", "fig3.png", "fig4.png", "saturation.png"]
+    names = ["fig2.png", "fig3.png", "fig4.png", "saturation.png", "sources.png"]
     assert sorted(p.name for p in tmp_path.iterdir()) == names  # no temp files
 
 

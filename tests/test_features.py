@@ -100,6 +100,45 @@ def test_normalised_rbf_sums_to_one_and_is_finite_far_away() -> None:
     assert RBFFeatureMap.from_arrays(norm.to_arrays()).normalised
 
 
+def test_background_feature_hand_computed() -> None:
+    """Two centres 10 sigma apart in one dimension, background radius 2: a state on centre 0 splits
+    its mass between centre 0 and the background as 1 : exp(-2); 20 sigma away, all of it is background."""
+    fmap = RBFFeatureMap(
+        np.zeros(1), np.ones(1), np.array([[0.0], [10.0]]), 1.0, normalised=True, background_radius=2.0
+    )
+    assert fmap.k == 2 and fmap.n_features == 3
+    b = np.exp(-2.0)
+    np.testing.assert_allclose(fmap(np.array([0.0])), [1 / (1 + b), np.exp(-50) / (1 + b), b / (1 + b)], rtol=1e-12)
+    np.testing.assert_allclose(fmap(np.array([[5.0]])), [[np.exp(-12.5), np.exp(-12.5), b]] / (2 * np.exp(-12.5) + b))
+    far = fmap(np.array([[-20.0], [1e6]]))
+    assert np.isfinite(far).all() and far[:, 2] == pytest.approx([1.0, 1.0])
+
+
+def test_background_feature_is_small_on_the_centres_and_round_trips() -> None:
+    fmap = RBFFeatureMap.fit(_states(), k=20, seed=0, n_init=1, normalised=True, background_radius=3.0)
+    phi = fmap(_states().astype(np.float64))
+    assert phi.shape == (400, 21)
+    np.testing.assert_allclose(phi.sum(1), 1.0)
+    on_centres = fmap(fmap.centres * fmap.std + fmap.mean)  # each centre's own Gaussian is 1 there
+    b = np.exp(-4.5)
+    assert on_centres[:, -1].max() <= b / (1 + b)
+    again = RBFFeatureMap.from_arrays(fmap.to_arrays())
+    assert again.background_radius == 3.0 and np.array_equal(again(_states(5, 1)), fmap(_states(5, 1)))
+    old = {k: v for k, v in fmap.to_arrays().items() if k != "background_radius"}  # saved before it existed
+    assert RBFFeatureMap.from_arrays(old).n_features == 20
+
+
+@pytest.mark.parametrize("radius", [-1.0, float("nan"), float("inf")])
+def test_background_radius_must_be_finite_and_non_negative(radius) -> None:
+    with pytest.raises(ValueError, match="background_radius"):
+        RBFFeatureMap(np.zeros(1), np.ones(1), np.array([[0.0], [1.0]]), 1.0, normalised=True, background_radius=radius)
+
+
+def test_background_needs_a_normalised_map() -> None:
+    with pytest.raises(ValueError, match="normalised"):
+        RBFFeatureMap(np.zeros(1), np.ones(1), np.array([[0.0], [1.0]]), 1.0, background_radius=2.0)
+
+
 def test_raw_units_leave_states_unscaled() -> None:
     fmap = RBFFeatureMap.fit(_states(), k=10, seed=0, n_init=1, standardise=False)
     np.testing.assert_array_equal(fmap.mean, np.zeros(6))

@@ -1,5 +1,6 @@
 """The paper's figures as PNG files: BC loss (Fig. 2), t per AL-IRL iteration (Fig. 3), trajectories (Fig. 4),
-the learned AL-IRL reward over the paddock per iteration, and the AL-IRL actors' saturation.
+the learned AL-IRL reward over the paddock per iteration, the AL-IRL actors' saturation, and where
+the AL-IRL policies collect their reward.
 
 Matplotlib is imported lazily and used through its object-oriented API on the Agg canvas
 (no pyplot, no global state, no display needed). Every PNG is written atomically.
@@ -120,6 +121,37 @@ def plot_saturation(runs: Mapping[str, Sequence[Mapping[str, Any]]], path: str |
     ax.set_xlim(-2, 102)
     ax.grid(True, alpha=0.3)
     ax.legend()
+    return save_figure(fig, path)
+
+
+def plot_reward_sources(
+    runs: Mapping[str, Sequence[Mapping[str, Any]]], demo_distance: float, path: str | os.PathLike[str]
+) -> Path:
+    """Each AL-IRL iteration's policy as a point: the median distance of its states to the nearest
+    RBF centre (``distance``, in sigma) against the reward per step it collects there relative to
+    the demonstrated states' (``reward_ratio``), filled where it herds (``success_rate`` >= 90 %);
+    ``runs`` maps a run's name to its iterations. The dotted line is ``demo_distance`` (the
+    demonstrated states' 99th percentile): right of it, normalised RBFs give a state its nearest
+    centre's feature whole."""
+    fig = new_figure(6, 4)
+    ax = fig.add_subplot()
+    for k, (name, rows) in enumerate(runs.items()):
+        distance = np.array([r["distance"] for r in rows], dtype=np.float64)
+        ratio = np.array([r["reward_ratio"] for r in rows], dtype=np.float64)
+        herds = np.array([r["success_rate"] >= 0.9 for r in rows], dtype=np.bool_)
+        colour = f"C{k}"
+        ax.scatter(distance[herds], ratio[herds], color=colour, label=name)
+        ax.scatter(distance[~herds], ratio[~herds], facecolors="none", edgecolors=colour)
+    ax.axvline(demo_distance, color="grey", linestyle=":", label="demonstrated states (99 %)")
+    ax.axhline(1.0, color="grey", linewidth=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.margins(0.08)
+    ax.set_xlabel("median distance of the policy's states to the nearest RBF centre (σ)")
+    ax.set_ylabel("reward per step ÷ on demonstrated states")
+    ax.set_title("AL-IRL iterations (filled: herds, ≥ 90 % success; hollow: fails)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
     return save_figure(fig, path)
 
 

@@ -158,13 +158,17 @@ def _iterations(al: dict[str, Any]) -> list[str]:
     def saturation(h: dict[str, Any]) -> str:
         return f"{100 * h['actor_saturation']:.0f} %" if "actor_saturation" in h else "–"
 
+    def rewards(h: dict[str, Any]) -> str:
+        return f"{h['reward_policy']:.2f} | {h['reward_demonstrator']:.2f}" if "reward_policy" in h else "– | –"
+
     return [
         "| AL-IRL iteration | t = ‖μ_E − μ̄‖ | ‖μ_E − μ(π_i)‖ | Monte-Carlo success | Monte-Carlo steps "
-        "| actor saturated |",
-        "|---|---|---|---|---|---|",
+        "| actor saturated | w·μ(π_i) | w·μ_E |",
+        "|---|---|---|---|---|---|---|---|",
         *(
             f"| {i}{' (random π₀)' if i == 0 else ''}{' ← returned' if i == al['chosen'] else ''} | {t:.3f} "
-            f"| {h['distance']:.3f} | {100 * h['success_rate']:.0f} % | {h['mean_steps']:.1f} | {saturation(h)} |"
+            f"| {h['distance']:.3f} | {100 * h['success_rate']:.0f} % | {h['mean_steps']:.1f} | {saturation(h)} "
+            f"| {rewards(h)} |"
             for i, (t, h) in enumerate(zip(al["t"], al["history"]))
         ),
     ]
@@ -234,6 +238,11 @@ def render_report(results: dict[str, Any]) -> str:
             for name, run in (("hybrid", al), ("pure variant", pure or {}))
             if (fl := run.get("noise_floor"))
         ),
+        "",
+        "In the iteration tables, w·μ(π_i) and w·μ_E apply each iteration's reward w = θ/‖θ‖ (the RL "
+        "step's objective) to its policy and to the demonstrations: a policy that fails the task yet "
+        "earns more than the demonstrations has found states where the learned reward pays for "
+        "something other than herding.",
         "",
         "Hybrid AL-IRL:",
         "",

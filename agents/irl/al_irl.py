@@ -98,6 +98,11 @@ class ALIRLConfig:
     """Normalised RBFs (features sum to 1; see ``agents.irl.features.RBFFeatureMap.normalised``)."""
     sigma_scale: float = 1.0
     """Multiplies the RBF width heuristic sigma = d_max / sqrt(2K) (the paper's future work varies it)."""
+    background_radius: float = 0.0
+    """With normalised features: a background feature for states farther than about this many sigma
+    from every centre (``agents.irl.features``), which would otherwise take their nearest centre's
+    feature at full strength and let the RL step collect that centre's weight far from every
+    demonstrated state. 0: none (the hybrid's default)."""
     gamma: float = 0.99
     """Discount of feature expectations and of DDPG (paper: 0.99)."""
     epsilon: float = 2.0
@@ -166,6 +171,10 @@ class ALIRLConfig:
             raise ValueError(f"ALIRLConfig.selection_margin must be finite and >= 0, got {self.selection_margin}")
         if not (math.isfinite(self.sigma_scale) and self.sigma_scale > 0):
             raise ValueError(f"ALIRLConfig.sigma_scale must be finite and > 0, got {self.sigma_scale}")
+        if not (math.isfinite(self.background_radius) and self.background_radius >= 0):
+            raise ValueError(f"ALIRLConfig.background_radius must be finite and >= 0, got {self.background_radius}")
+        if self.background_radius > 0 and not self.normalised_features:
+            raise ValueError("ALIRLConfig.background_radius needs normalised_features")
         if self.goal_feature and not self.absorbing_goal:
             raise ValueError("ALIRLConfig.goal_feature needs absorbing_goal")
 
@@ -316,6 +325,7 @@ def fit_feature_map(demos: Demonstrations, cfg: ALIRLConfig) -> RBFFeatureMap:
         n_init=cfg.kmeans_n_init,
         standardise=cfg.standardise_features,
         normalised=cfg.normalised_features,
+        background_radius=cfg.background_radius,
     )
     return dataclasses.replace(fmap, sigma=fmap.sigma * cfg.sigma_scale)
 
@@ -339,10 +349,10 @@ def monte_carlo_mu(
 
 def feature_reward(fmap: RBFFeatureMap, w: np.ndarray, cfg: ALIRLConfig, env_config: Any) -> RewardFunction:
     """The RL step's reward R(s') = w . phi(s'), with the absorbing goal's value when ``cfg.absorbing_goal``."""
-    reward: RewardFunction = LinearFeatureReward(fmap, w[: fmap.k])
+    reward: RewardFunction = LinearFeatureReward(fmap, w[: fmap.n_features])
     if not cfg.absorbing_goal:
         return reward
-    goal_weight = float(w[fmap.k]) if cfg.goal_feature else None
+    goal_weight = float(w[fmap.n_features]) if cfg.goal_feature else None
     layout = ObservationLayout(env_config.dog.n_dogs)
     return AbsorbingGoalReward(reward, cfg.gamma, env_config.task.success_radius, goal_weight, layout)
 
@@ -554,7 +564,12 @@ def train_al_irl(
             f"al-irl iteration {i}: t = {state.t[-1]:.3f}, ||mu_E - mu|| = {s['distance']:.3f}, "
             f"MC success {s['success_rate']:.0%}, steps {s['mean_steps']:.1f}, "
             f"reward/action {s['reward_per_action']:.3f}"
-            + (f", actor saturated {s['actor_saturation']:.0%}" if "actor_saturation" in s else ""),
+            + (f", actor saturated {s['actor_saturation']:.0%}" if "actor_saturation" in s else "")
+            + (
+                f"; w.mu: pi_i {s['reward_policy']:.2f}, demonstrator {s['reward_demonstrator']:.2f}"
+                if "reward_policy" in s
+                else ""
+            ),
             flush=True,
         )
         if out_dir is not None:
@@ -604,6 +619,8 @@ def train_al_irl(
         actor_state, mu, stats = _learn(agent, cfg, w, estimate, progress)
         stats["ddpg_seconds"] = time.perf_counter() - t0
         stats["actor_saturation"] = agent.actor.module.saturation(demo_states)  # the chosen snapshot's
+        stats["reward_policy"] = float(w @ mu)  # the RL step's objective, for pi_i and for the demonstrations
+        stats["reward_demonstrator"] = float(w @ mu_expert)
         mu_bar, theta, t = projection_step(mu_expert, state.mu_bar, mu)
         state.mus.append(mu)
         state.thetas.append(theta)

@@ -13,6 +13,13 @@ to DDPG). One shared width is used:
 ``d_max`` being the largest distance between two centres (the usual heuristic for RBF
 networks, Haykin, "Neural Networks", Sec. 5.8): wide enough that neighbouring centres
 overlap, narrow enough that the K features stay distinct.
+
+Normalised maps divide the Gaussians by their sum, so features sum to 1. Far from every centre
+that makes the nearest centre's feature 1: a state unlike any demonstrated one looks like the
+demonstrated states of its nearest centre. With a ``background_radius`` r the normalisation
+has one more component, a constant ``exp(-r^2 / 2)`` (a Gaussian at r sigma), which becomes an
+extra, last feature: the state's share of "far from every centre". It is near 0 on states within
+a sigma of a centre and near 1 beyond r + 1 sigma (the mixture models' uniform background class).
 """
 
 from __future__ import annotations
@@ -52,17 +59,30 @@ class RBFFeatureMap:
     normalised: bool = False
     """Divide the K Gaussians by their sum (a normalised RBF map: every state's features sum to 1,
     so a state far from all centres takes the features of its nearest centres instead of ~0)."""
+    background_radius: float = 0.0
+    """With ``normalised``: the background component's radius r, in sigma (module docstring); the
+    map then has K + 1 features, the last one the background's. 0: no background."""
 
     def __post_init__(self) -> None:
         if not self.obs_shape:
             object.__setattr__(self, "obs_shape", (len(self.mean),))
         if int(np.prod(self.obs_shape)) != len(self.mean):
             raise ValueError(f"observation shape {self.obs_shape} does not hold {len(self.mean)} numbers")
+        r = self.background_radius
+        if not (np.isfinite(r) and r >= 0.0):
+            raise ValueError(f"background_radius must be finite and >= 0, got {r}")
+        if r > 0.0 and not self.normalised:
+            raise ValueError("a background component needs a normalised feature map")
 
     @property
     def k(self) -> int:
-        """Number of features."""
+        """Number of RBF centres."""
         return len(self.centres)
+
+    @property
+    def n_features(self) -> int:
+        """Number of features: the K RBFs, and the background's with a ``background_radius``."""
+        return self.k + (self.background_radius > 0.0)
 
     def flatten(self, states: np.ndarray) -> np.ndarray:
         """(B, d) from states (B, *obs_shape), (*obs_shape,), (B, d) or (d,)."""
@@ -82,6 +102,7 @@ class RBFFeatureMap:
         n_init: int = 3,
         standardise: bool = True,
         normalised: bool = False,
+        background_radius: float = 0.0,
     ) -> RBFFeatureMap:
         """Fit on ``states`` (n, *observation shape): standardise (unless told not to: then mean 0,
         std 1, i.e. raw units), run seeded K-means with ``k`` centres."""
@@ -97,17 +118,19 @@ class RBFFeatureMap:
         z = (states - mean) / std
         km = KMeans(n_clusters=k, n_init=n_init, random_state=seed).fit(z)
         centres = km.cluster_centers_.astype(np.float64)
-        return cls(mean, std, centres, rbf_sigma(centres), obs_shape, normalised)
+        return cls(mean, std, centres, rbf_sigma(centres), obs_shape, normalised, background_radius)
 
     def __call__(self, states: np.ndarray) -> np.ndarray:
-        """Map a batch of states (B, ...) to (B, K) features, one state to (K,) (see :meth:`flatten`),
-        same float dtype (float32 default)."""
+        """Map a batch of states (B, ...) to (B, n_features) features, one state to (n_features,) (see
+        :meth:`flatten`), same float dtype (float32 default)."""
         states = np.asarray(states)
         dtype = states.dtype if states.dtype in (np.float32, np.float64) else np.float32
         single = states.shape in (self.obs_shape, (len(self.mean),))
         z = (self.flatten(states).astype(np.float64) - self.mean) / self.std
         sq = (z * z).sum(1, keepdims=True) - 2.0 * z @ self.centres.T + (self.centres**2).sum(1)
         log_phi = -np.maximum(sq, 0.0) / (2.0 * self.sigma**2)
+        if self.background_radius > 0.0:
+            log_phi = np.append(log_phi, np.full((len(log_phi), 1), -0.5 * self.background_radius**2), axis=1)
         if self.normalised:  # softmax of the log-Gaussians: no underflow far from every centre
             log_phi -= log_phi.max(1, keepdims=True)
             phi = np.exp(log_phi)
@@ -126,6 +149,7 @@ class RBFFeatureMap:
             "sigma": np.array(self.sigma, dtype=np.float64),
             "obs_shape": np.array(self.obs_shape, dtype=np.int64),
             "normalised": np.array(self.normalised),
+            "background_radius": np.array(self.background_radius, dtype=np.float64),
         }
 
     @classmethod
@@ -145,5 +169,6 @@ class RBFFeatureMap:
         if not (sigma > 0.0 and np.all(std > 0.0)):
             raise ValueError("feature map sigma and std must be positive")
         normalised = bool(np.asarray(arrays.get("normalised", False)))
+        background_radius = float(np.asarray(arrays.get("background_radius", 0.0)))
         obs_shape = tuple(int(n) for n in np.asarray(arrays.get("obs_shape", mean.shape), dtype=np.int64).reshape(-1))
-        return cls(mean, std, centres, sigma, obs_shape, normalised)
+        return cls(mean, std, centres, sigma, obs_shape, normalised, background_radius)

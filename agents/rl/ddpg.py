@@ -519,15 +519,16 @@ def flat_env(env: Any) -> Any:
     return TransformAction(FlattenObservation(env), lambda action: np.reshape(action, shape), flat)
 
 
-def load_actor(directory: str | Path, expected_kind: str | None = None) -> Actor:
-    """The actor network of any checkpoint (bc, ddpg or al-irl) from its ``network`` block."""
+def load_actor(directory: str | Path, expected_kind: str | None = None, tensor: str = "actor") -> Actor:
+    """The actor network of any checkpoint (bc, ddpg or al-irl) from its ``network`` block; ``tensor``
+    names another stored actor of the same network (an AL-IRL run's ``actor_I`` of iteration I)."""
     ckpt = load_checkpoint(directory, expected_kind)
     spec = ckpt.meta.get("network")
-    if not isinstance(spec, dict) or "actor" not in ckpt.tensors:
-        raise ValueError(f"{Path(directory) / 'checkpoint.json'}: no 'network' block or actor.pt")
+    if not isinstance(spec, dict) or tensor not in ckpt.tensors:
+        raise ValueError(f"{Path(directory) / 'checkpoint.json'}: no 'network' block or {tensor}.pt")
     actor = Actor(spec["obs_dim"], spec["act_dim"], spec["hidden"], spec["obs_scale"])
     try:
-        actor.load_state_dict(ckpt.tensors["actor"])
+        actor.load_state_dict(ckpt.tensors[tensor])
     except RuntimeError as exc:
-        raise ValueError(f"{Path(directory) / 'actor.pt'}: does not match the network block ({exc})") from exc
+        raise ValueError(f"{Path(directory) / f'{tensor}.pt'}: does not match the network block ({exc})") from exc
     return actor
