@@ -89,6 +89,21 @@ def test_two_iterations_end_to_end(tiny_run) -> None:
     np.testing.assert_allclose(policy.act(obs, None), result.policy().act(obs, None), rtol=1e-6)
 
 
+def test_every_iterations_actor_loads_from_the_checkpoint(tiny_run) -> None:
+    from agents.rl.ddpg import load_actor
+    from agents.rl.networks import ActorPolicy
+
+    demos, _cfg, out, result, _ = tiny_run
+    obs = demos.observations[:5]
+    for i in (1, 2):
+        actor = load_actor(out / "ckpt", "al-irl", tensor=f"actor_{i}")
+        again = ActorPolicy(actor).act_batch(obs)
+        chosen = ActorPolicy(load_actor(out / "ckpt", "al-irl")).act_batch(obs)
+        assert (np.array_equal(again, chosen)) == (i == result.chosen)
+    with pytest.raises(ValueError, match="actor_9.pt"):
+        load_actor(out / "ckpt", "al-irl", tensor="actor_9")
+
+
 def test_stop_reasons() -> None:
     from agents.irl.al_irl import _stop_reason
 
