@@ -139,6 +139,24 @@ def test_background_needs_a_normalised_map() -> None:
         RBFFeatureMap(np.zeros(1), np.ones(1), np.array([[0.0], [1.0]]), 1.0, background_radius=2.0)
 
 
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("sigma", np.array([1.0, 2.0]), "sigma must be one number"),
+        ("sigma", np.array(np.inf), "sigma must be finite"),
+        ("background_radius", np.array([3.0, 3.0]), "background_radius must be one number"),
+        ("background_radius", np.array("wide"), "background_radius must hold numbers"),
+        ("mean", np.full(6, np.nan), "mean must be finite"),
+        ("centres", np.array([["a"] * 6] * 20), "centres must hold numbers"),
+    ],
+)
+def test_tampered_feature_arrays_are_refused_by_name(key, value, message) -> None:
+    arrays = RBFFeatureMap.fit(_states(), k=20, seed=0, n_init=1, normalised=True).to_arrays()
+    arrays[key] = value
+    with pytest.raises(ValueError, match=message):
+        RBFFeatureMap.from_arrays(arrays)
+
+
 def test_raw_units_leave_states_unscaled() -> None:
     fmap = RBFFeatureMap.fit(_states(), k=10, seed=0, n_init=1, standardise=False)
     np.testing.assert_array_equal(fmap.mean, np.zeros(6))

@@ -158,10 +158,8 @@ class RBFFeatureMap:
         missing = {"mean", "std", "centres", "sigma"} - set(arrays)
         if missing:
             raise ValueError(f"feature map arrays missing {sorted(missing)}")
-        mean = np.asarray(arrays["mean"], dtype=np.float64)
-        std = np.asarray(arrays["std"], dtype=np.float64)
-        centres = np.asarray(arrays["centres"], dtype=np.float64)
-        sigma = float(np.asarray(arrays["sigma"]))
+        mean, std, centres = (_numbers(arrays, key) for key in ("mean", "std", "centres"))
+        sigma = float(_numbers(arrays, "sigma", scalar=True))
         if centres.ndim != 2 or mean.shape != (centres.shape[1],) or std.shape != mean.shape:
             raise ValueError(
                 f"inconsistent feature map shapes: mean {mean.shape}, std {std.shape}, centres {centres.shape}"
@@ -169,6 +167,19 @@ class RBFFeatureMap:
         if not (sigma > 0.0 and np.all(std > 0.0)):
             raise ValueError("feature map sigma and std must be positive")
         normalised = bool(np.asarray(arrays.get("normalised", False)))
-        background_radius = float(np.asarray(arrays.get("background_radius", 0.0)))
+        background_radius = float(_numbers({"background_radius": 0.0, **arrays}, "background_radius", scalar=True))
         obs_shape = tuple(int(n) for n in np.asarray(arrays.get("obs_shape", mean.shape), dtype=np.int64).reshape(-1))
         return cls(mean, std, centres, sigma, obs_shape, normalised, background_radius)
+
+
+def _numbers(arrays: dict[str, np.ndarray], key: str, scalar: bool = False) -> np.ndarray:
+    """``arrays[key]`` as finite float64 numbers (one number with ``scalar``), else ``ValueError`` naming it."""
+    try:
+        values = np.asarray(arrays[key], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"feature map {key} must hold numbers ({exc})") from exc
+    if scalar and values.size != 1:
+        raise ValueError(f"feature map {key} must be one number, got shape {values.shape}")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"feature map {key} must be finite")
+    return values.reshape(()) if scalar else values
