@@ -22,11 +22,11 @@ import torch
 from agents.data.demonstrations import Demonstrations
 from agents.irl.al_irl import (
     ALIRLConfig,
-    _add_demonstrations,
-    _new_agent,
+    add_demonstrations,
     feature_reward,
     fit_feature_map,
     monte_carlo_mu,
+    new_agent,
 )
 from agents.irl.feature_expectations import feature_expectations
 from shepherd_phys.policies import RandomPolicy
@@ -60,9 +60,9 @@ def main() -> None:
     mu_0, _, _ = estimate(RandomPolicy())
     w = (mu_e - mu_0) / np.linalg.norm(mu_e - mu_0)
     print(f"t_1 = {np.linalg.norm(mu_e - mu_0):.2f}; w . mu_0 = {w @ mu_0:.2f}, w . mu_E = {w @ mu_e:.2f}", flush=True)
-    agent = _new_agent(env_config, cfg, args.iteration, None)
+    agent = new_agent(env_config, cfg, args.iteration, None)
     if cfg.demo_replay:
-        _add_demonstrations(agent, demos)
+        add_demonstrations(agent, demos)
     agent.reward_fn = feature_reward(fmap, w, cfg, env_config)
     demo_obs = torch.as_tensor(demos.observations, dtype=torch.float32)
     t0, done = time.perf_counter(), 0

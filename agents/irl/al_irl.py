@@ -433,12 +433,13 @@ def _load_state(out_dir: Path, cfg: ALIRLConfig) -> tuple[_State, RBFFeatureMap]
     return state, RBFFeatureMap.from_arrays(ckpt.arrays["features"])
 
 
-def _new_agent(env_config: Any, cfg: ALIRLConfig, iteration: int, actor_init: dict | None) -> DDPG:
+def new_agent(env_config: Any, cfg: ALIRLConfig, iteration: int, actor_init: dict | None) -> DDPG:
+    """The DDPG agent of iteration ``iteration``, seeded as Algorithm 1 seeds it (one seed for a warm start)."""
     seed = cfg.ddpg.seed + (0 if cfg.warm_start else 1_000 * iteration)
     return DDPG(env_config, dataclasses.replace(cfg.ddpg, seed=seed), actor_init=actor_init)
 
 
-def _add_demonstrations(agent: DDPG, demos: Demonstrations) -> None:
+def add_demonstrations(agent: DDPG, demos: Demonstrations) -> None:
     """Store every demonstrated transition (s_t, a_t, r_t, s_t+1, terminated) in ``agent``'s replay memory."""
     for ep in demos.episodes():
         obs = ep.observations.reshape(len(ep.observations), -1)  # the agent's flat view of several dogs
@@ -603,12 +604,12 @@ def train_al_irl(
         i = len(state.stats)
         if agent is None or not cfg.warm_start:
             resume = cfg.warm_start and state.agent_state is not None
-            agent = _new_agent(env_config, cfg, i, state.agent_state["actor"] if resume else init)
+            agent = new_agent(env_config, cfg, i, state.agent_state["actor"] if resume else init)
             if resume:
                 for name, sd in state.agent_state.items():
                     getattr(agent, name).module.load_state_dict(sd)
             if cfg.demo_replay:
-                _add_demonstrations(agent, demos)
+                add_demonstrations(agent, demos)
         elif cfg.restart_from_best and state.chosen != i - 1:
             for name in ("actor", "actor_target"):  # the last DDPG run drifted away: resume from the best
                 getattr(agent, name).module.load_state_dict(state.best_actor)
