@@ -93,10 +93,13 @@ def main() -> None:
     parser.add_argument("--plot", type=Path, help="PNG of every iteration: distance against reward ratio")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    demos = Demonstrations.load(args.demos)
     runs, demo_distance = {}, 0.0
-    for checkpoint in args.checkpoints:
-        runs[checkpoint.name], demo_distance = audit(checkpoint, demos)
+    try:
+        demos = Demonstrations.load(args.demos)
+        for checkpoint in args.checkpoints:
+            runs[checkpoint.name], demo_distance = audit(checkpoint, demos)
+    except (OSError, ValueError) as exc:  # a missing or foreign file: one line, not a traceback
+        parser.error(str(exc))
     rows = [row for run in runs.values() for row in run]
     for name, keep in (("fail", lambda r: r["success_rate"] <= 0.05), ("herd", lambda r: r["success_rate"] >= 0.9)):
         chosen = [r for r in rows if keep(r)]
