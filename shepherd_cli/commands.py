@@ -291,7 +291,7 @@ def train_ddpg(args: argparse.Namespace) -> int:
 def train_al_irl(args: argparse.Namespace) -> int:
     """``shepherd-phys train al-irl --demos SOURCE --out DIR [--seed S] [--resume] [--pure] [--bc DIR]
     [--iterations N] [--ddpg-steps N] [--mc-episodes N] [--pre-activation-weight LAMBDA] [--background-radius R]
-    [--log PATH.json]``."""
+    [--no-background-feature] [--log PATH.json]``."""
     import dataclasses
 
     from agents.bc import load_bc_actor_state
@@ -316,6 +316,7 @@ def train_al_irl(args: argparse.Namespace) -> int:
         ("ddpg_steps", "ddpg_steps"),
         ("mc_episodes", "mc_episodes"),
         ("background_radius", "background_radius"),
+        ("background_feature", "background_feature"),
     ):
         if getattr(args, flag, None) is not None:
             overrides[name] = getattr(args, flag)

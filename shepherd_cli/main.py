@@ -152,6 +152,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="a background feature for states farther than about R sigma from every RBF centre "
         "(default: ALIRLConfig's; 0: none; NOTES.md)",
     )
+    p.add_argument(
+        "--no-background-feature",
+        dest="background_feature",
+        action="store_false",
+        default=None,
+        help="with --background-radius: drop the background's feature, so far states get features near 0",
+    )
     p.add_argument("--log", default=None, metavar="PATH.json", help="write the per-iteration log here")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(handler="shepherd_cli.commands:train_al_irl", out_kind="checkpoint")

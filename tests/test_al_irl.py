@@ -131,7 +131,7 @@ def test_resume_reads_a_checkpoint_saved_before_newer_config_fields(tiny_run) ->
     shutil.copytree(out / "ckpt", old)
     header = json.loads((old / "checkpoint.json").read_text())
     del header["config"]["success_guard"], header["config"]["ddpg"]["pre_activation_weight"]  # added later
-    del header["config"]["background_radius"]
+    del header["config"]["background_radius"], header["config"]["background_feature"]
     (old / "checkpoint.json").write_text(json.dumps(header))
     again = train_al_irl(demos, cfg, old, progress=False)
     assert again.t == pytest.approx(result.t)
@@ -269,10 +269,10 @@ def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, m
     monkeypatch.setattr(al_irl, "train_al_irl", fake_train)
     argv = ["train", "al-irl", "--demos", str(tmp_path / "demos.npz"), "--out", str(tmp_path / "ck"), "--pure"]
     flags = ["--seed", "2", "--pre-activation-weight", "0.25", "--iterations", "6", "--background-radius", "1.5"]
-    assert main([*argv, *flags]) == 0
+    assert main([*argv, *flags, "--no-background-feature"]) == 0
     cfg, pure = seen["cfg"], ALIRLConfig.pure()
     assert cfg.ddpg.pre_activation_weight == 0.25 and cfg.ddpg.seed == pure.ddpg.seed + 2
-    assert cfg.max_iterations == 6 and cfg.seed == 2 and cfg.background_radius == 1.5
+    assert cfg.max_iterations == 6 and cfg.seed == 2 and cfg.background_radius == 1.5 and not cfg.background_feature
     same = dataclasses.replace(
         cfg,
         seed=0,
@@ -280,6 +280,7 @@ def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, m
         ddpg=pure.ddpg,
         bc=pure.bc,
         background_radius=pure.background_radius,
+        background_feature=pure.background_feature,
     )
     assert same == pure
     assert main([*argv[:-1], "--out", str(tmp_path / "ck2")]) == 0  # without the flag: the default, off
@@ -292,6 +293,7 @@ def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, m
         ({"background_radius": -1.0}, "background_radius must be finite"),
         ({"background_radius": float("nan")}, "background_radius must be finite"),
         ({"background_radius": 2.0, "normalised_features": False}, "needs normalised_features"),
+        ({"background_feature": False}, "needs a background_radius"),
         ({"sigma_scale": 0.0}, "sigma_scale must be finite"),
     ],
 )

@@ -80,6 +80,15 @@ def test_al_irl_weights_must_be_finite_and_non_negative(flag, value, capsys, tmp
     assert list(tmp_path.iterdir()) == []
 
 
+def test_dropping_a_background_that_is_not_there_is_refused(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "d.npz").write_bytes(b"")
+    argv = ["train", "al-irl", "--demos", "d.npz", "--out", "ck", "--pure", "--no-background-feature"]
+    assert _exit_code(argv) == 2
+    assert "needs a background_radius > 0" in _error_line(capsys)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]
+
+
 @pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "fast"])
 @pytest.mark.parametrize(
     "prefix",

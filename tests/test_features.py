@@ -114,6 +114,29 @@ def test_background_feature_hand_computed() -> None:
     assert np.isfinite(far).all() and far[:, 2] == pytest.approx([1.0, 1.0])
 
 
+def test_dropped_background_fades_far_states_to_zero_features() -> None:
+    """The same map without the background's feature: two features, summing to 1 / (1 + b) on
+    centre 0 and to ~0 twenty sigma away."""
+    fmap = RBFFeatureMap(
+        np.zeros(1),
+        np.ones(1),
+        np.array([[0.0], [10.0]]),
+        1.0,
+        normalised=True,
+        background_radius=2.0,
+        background_feature=False,
+    )
+    assert fmap.n_features == 2
+    b = np.exp(-2.0)
+    np.testing.assert_allclose(fmap(np.array([0.0])), [1 / (1 + b), np.exp(-50) / (1 + b)], rtol=1e-12)
+    far = fmap(np.array([[-20.0], [1e6]]))
+    assert far.shape == (2, 2) and np.isfinite(far).all() and far.max() < 1e-70
+    again = RBFFeatureMap.from_arrays(fmap.to_arrays())
+    assert not again.background_feature and again.n_features == 2
+    with pytest.raises(ValueError, match="needs a background_radius"):
+        RBFFeatureMap(np.zeros(1), np.ones(1), np.array([[0.0], [1.0]]), 1.0, normalised=True, background_feature=False)
+
+
 def test_background_feature_is_small_on_the_centres_and_round_trips() -> None:
     fmap = RBFFeatureMap.fit(_states(), k=20, seed=0, n_init=1, normalised=True, background_radius=3.0)
     phi = fmap(_states().astype(np.float64))
@@ -124,7 +147,7 @@ def test_background_feature_is_small_on_the_centres_and_round_trips() -> None:
     assert on_centres[:, -1].max() <= b / (1 + b)
     again = RBFFeatureMap.from_arrays(fmap.to_arrays())
     assert again.background_radius == 3.0 and np.array_equal(again(_states(5, 1)), fmap(_states(5, 1)))
-    old = {k: v for k, v in fmap.to_arrays().items() if k != "background_radius"}  # saved before it existed
+    old = {k: v for k, v in fmap.to_arrays().items() if not k.startswith("background")}  # saved before them
     assert RBFFeatureMap.from_arrays(old).n_features == 20
 
 

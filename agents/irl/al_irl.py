@@ -102,7 +102,10 @@ class ALIRLConfig:
     """With normalised features: a background feature for states farther than about this many sigma
     from every centre (``agents.irl.features``), which would otherwise take their nearest centre's
     feature at full strength and let the RL step collect that centre's weight far from every
-    demonstrated state. 0: none (the hybrid's default)."""
+    demonstrated state. 0: none (the default; NOTES.md, session 5, measures both kinds)."""
+    background_feature: bool = True
+    """With a ``background_radius``: the background's share is a feature of its own (mu and theta get
+    one more entry); False: it is dropped, so far states get features near 0."""
     gamma: float = 0.99
     """Discount of feature expectations and of DDPG (paper: 0.99)."""
     epsilon: float = 2.0
@@ -175,6 +178,8 @@ class ALIRLConfig:
             raise ValueError(f"ALIRLConfig.background_radius must be finite and >= 0, got {self.background_radius}")
         if self.background_radius > 0 and not self.normalised_features:
             raise ValueError("ALIRLConfig.background_radius needs normalised_features")
+        if not self.background_feature and self.background_radius == 0:
+            raise ValueError("ALIRLConfig.background_feature=False needs a background_radius > 0")
         if self.goal_feature and not self.absorbing_goal:
             raise ValueError("ALIRLConfig.goal_feature needs absorbing_goal")
 
@@ -326,6 +331,7 @@ def fit_feature_map(demos: Demonstrations, cfg: ALIRLConfig) -> RBFFeatureMap:
         standardise=cfg.standardise_features,
         normalised=cfg.normalised_features,
         background_radius=cfg.background_radius,
+        background_feature=cfg.background_feature,
     )
     return dataclasses.replace(fmap, sigma=fmap.sigma * cfg.sigma_scale)
 

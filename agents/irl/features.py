@@ -17,9 +17,10 @@ overlap, narrow enough that the K features stay distinct.
 Normalised maps divide the Gaussians by their sum, so features sum to 1. Far from every centre
 that makes the nearest centre's feature 1: a state unlike any demonstrated one looks like the
 demonstrated states of its nearest centre. With a ``background_radius`` r the normalisation
-has one more component, a constant ``exp(-r^2 / 2)`` (a Gaussian at r sigma), which becomes an
-extra, last feature: the state's share of "far from every centre". It is near 0 on states within
-a sigma of a centre and near 1 beyond r + 1 sigma (the mixture models' uniform background class).
+has one more component, a constant ``exp(-r^2 / 2)`` (a Gaussian at r sigma): the state's share
+of "far from every centre", near 0 on states within a sigma of a centre and near 1 beyond r + 1
+sigma (the mixture models' uniform background class). That share is an extra, last feature, or,
+without ``background_feature``, dropped, so that far states get features near 0.
 """
 
 from __future__ import annotations
@@ -60,8 +61,10 @@ class RBFFeatureMap:
     """Divide the K Gaussians by their sum (a normalised RBF map: every state's features sum to 1,
     so a state far from all centres takes the features of its nearest centres instead of ~0)."""
     background_radius: float = 0.0
-    """With ``normalised``: the background component's radius r, in sigma (module docstring); the
-    map then has K + 1 features, the last one the background's. 0: no background."""
+    """With ``normalised``: the background component's radius r, in sigma (module docstring). 0: no
+    background."""
+    background_feature: bool = True
+    """With a background: its share is a (K + 1-th, last) feature; False: it is dropped."""
 
     def __post_init__(self) -> None:
         if not self.obs_shape:
@@ -73,6 +76,8 @@ class RBFFeatureMap:
             raise ValueError(f"background_radius must be finite and >= 0, got {r}")
         if r > 0.0 and not self.normalised:
             raise ValueError("a background component needs a normalised feature map")
+        if not self.background_feature and r == 0.0:
+            raise ValueError("background_feature=False needs a background_radius > 0")
 
     @property
     def k(self) -> int:
@@ -81,8 +86,8 @@ class RBFFeatureMap:
 
     @property
     def n_features(self) -> int:
-        """Number of features: the K RBFs, and the background's with a ``background_radius``."""
-        return self.k + (self.background_radius > 0.0)
+        """Number of features: the K RBFs, and the background's if it is kept."""
+        return self.k + (self.background_radius > 0.0 and self.background_feature)
 
     def flatten(self, states: np.ndarray) -> np.ndarray:
         """(B, d) from states (B, *obs_shape), (*obs_shape,), (B, d) or (d,)."""
@@ -103,6 +108,7 @@ class RBFFeatureMap:
         standardise: bool = True,
         normalised: bool = False,
         background_radius: float = 0.0,
+        background_feature: bool = True,
     ) -> RBFFeatureMap:
         """Fit on ``states`` (n, *observation shape): standardise (unless told not to: then mean 0,
         std 1, i.e. raw units), run seeded K-means with ``k`` centres."""
@@ -118,7 +124,7 @@ class RBFFeatureMap:
         z = (states - mean) / std
         km = KMeans(n_clusters=k, n_init=n_init, random_state=seed).fit(z)
         centres = km.cluster_centers_.astype(np.float64)
-        return cls(mean, std, centres, rbf_sigma(centres), obs_shape, normalised, background_radius)
+        return cls(mean, std, centres, rbf_sigma(centres), obs_shape, normalised, background_radius, background_feature)
 
     def __call__(self, states: np.ndarray) -> np.ndarray:
         """Map a batch of states (B, ...) to (B, n_features) features, one state to (n_features,) (see
@@ -135,6 +141,7 @@ class RBFFeatureMap:
             log_phi -= log_phi.max(1, keepdims=True)
             phi = np.exp(log_phi)
             phi /= phi.sum(1, keepdims=True)
+            phi = phi[:, : self.n_features]  # the background's share, unless it is a feature
         else:
             phi = np.exp(log_phi)
         phi = phi.astype(dtype)
@@ -150,6 +157,7 @@ class RBFFeatureMap:
             "obs_shape": np.array(self.obs_shape, dtype=np.int64),
             "normalised": np.array(self.normalised),
             "background_radius": np.array(self.background_radius, dtype=np.float64),
+            "background_feature": np.array(self.background_feature),
         }
 
     @classmethod
@@ -168,8 +176,9 @@ class RBFFeatureMap:
             raise ValueError("feature map sigma and std must be positive")
         normalised = bool(np.asarray(arrays.get("normalised", False)))
         background_radius = float(_numbers({"background_radius": 0.0, **arrays}, "background_radius", scalar=True))
+        background_feature = bool(np.asarray(arrays.get("background_feature", True)))
         obs_shape = tuple(int(n) for n in np.asarray(arrays.get("obs_shape", mean.shape), dtype=np.int64).reshape(-1))
-        return cls(mean, std, centres, sigma, obs_shape, normalised, background_radius)
+        return cls(mean, std, centres, sigma, obs_shape, normalised, background_radius, background_feature)
 
 
 def _numbers(arrays: dict[str, np.ndarray], key: str, scalar: bool = False) -> np.ndarray:
