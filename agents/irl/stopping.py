@@ -8,7 +8,7 @@ goal feature, if any, is 0: a parked flock is not at the goal). Past its last st
 taken whole, so for large tau the mean value is ``w . mu_E``.
 
 If some tau earns more than ``w . mu_E``, an exact RL step on w parks the flock rather than
-finishing: the demonstrator itself would do better by stopping. ``benchmarks/alirl_stopping.py``
+finishing: the demonstrator itself would do better by stopping. ``benchmarks/alirl_reward_audit.py``
 measures it for every iteration of an AL-IRL run (NOTES.md, "Where the pure variant's later
 iterations earn their reward").
 """
@@ -41,7 +41,7 @@ def stopping_values(
     """``values[tau]``: the mean over ``episodes`` of ``w . mu`` of each episode stopped after tau
     steps and held, for tau = 0 .. the longest episode's length (where every episode is whole).
 
-    ``w`` has the features' K entries, plus the goal feature's with ``goal_feature``; ``absorbing``
+    ``w`` has one entry per feature, plus the goal feature's with ``goal_feature``; ``absorbing``
     and ``goal_feature`` are the AL-IRL settings under which the whole episodes are counted.
     """
     if not episodes:
