@@ -28,7 +28,7 @@ from shepherd_phys.env import (
     progress_reward,
 )
 from shepherd_phys.strombom import Neighbours, as_complex, as_xy
-from shepherd_phys.world import CONTACT_KINDS, World
+from shepherd_phys.world import CONTACT_KINDS, World, outside_paddock
 
 _KINDS = tuple(CONTACT_KINDS.values())
 
@@ -44,6 +44,7 @@ class _Spaces:
         self.positions = positions
         self.counts = np.zeros((num_envs, len(world.contact_kinds)), dtype=np.int64)
         self._worlds: list[World] = [world] * num_envs
+        self._size = world.cfg.task.paddock_size
 
     def attach(self, i: int, world: World) -> None:
         """Step ``world`` as sub-env ``i`` from now on."""
@@ -56,6 +57,8 @@ class _Spaces:
         worlds = [self._worlds[i] for i in envs]
         for world in worlds:
             world.advance()
+        for k in np.flatnonzero(outside_paddock(self.positions[envs], self._size)):  # World.step's wall check
+            worlds[k].put_back_inside()
         self.counts[envs] = [world.contact_counts for world in worlds]
 
 

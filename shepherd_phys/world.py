@@ -33,6 +33,11 @@ _SET_BODIES = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
 _GET_BODIES = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
 
 
+def outside_paddock(positions: np.ndarray, size: float) -> np.ndarray:
+    """For position arrays (..., bodies, 2): whether any body centre lies outside [0, size]^2 (shape ...)."""
+    return (positions.min(axis=(-2, -1)) < 0.0) | (positions.max(axis=(-2, -1)) > size)
+
+
 class World:
     """Sheep bodies ``0..N-1`` and the dogs (rows ``N..N+D-1``) in a paddock with static walls.
 
@@ -46,7 +51,13 @@ class World:
     ``bind`` lets a caller own the velocity records (``n_records`` rows: one per body
     ``pymunk.batch`` visits, the static body's last) and the position output (the batched
     env binds each paddock to rows of its arrays); ``advance`` is ``step`` without copies,
-    writing the positions it reaches to the bound output.
+    writing the positions it reaches to the bound output, and without the wall check.
+
+    The wall check: pymunk's iterative solver can let a crowd pressed against a wall push its
+    front body through it (a few accepted configs in a thousand, with large heavy bodies; NOTES.md,
+    session 5). After each step a body whose centre has left the paddock is put back on the
+    wall's inner side (``put_back_inside``); ``put_back`` counts them. Never needed with the
+    defaults, so it changes no default episode.
     """
 
     def __init__(self, cfg: ShepherdConfig) -> None:
@@ -87,6 +98,8 @@ class World:
         self.bind(np.zeros((self.n_records, 2)), np.zeros((self.n_bodies, 2)))
         self._touching = [0] * len(self.contact_kinds)
         self.contact_counts = [0] * len(self.contact_kinds)
+        self.put_back = 0
+        self._radii = np.array([cfg.dog.radius if i >= n else cfg.sheep.radius for i in range(self.n_bodies)])
         for k, (a, b) in enumerate(kinds):
             begin, separate = self._counters(k)
             self.space.on_collision(a, b, begin=begin, separate=separate)
@@ -207,8 +220,25 @@ class World:
             step(space, dt)
         self._read_positions()
 
+    def put_back_inside(self) -> None:
+        """Put every body whose centre left the paddock back inside, one radius from the walls it
+        crossed, its velocity's outward part removed, and the bound positions with it."""
+        size, pos = self.cfg.task.paddock_size, self._positions_out
+        for i in np.flatnonzero(((pos < 0.0) | (pos > size)).any(axis=1)):
+            body, r = self.bodies[i], self._radii[i]
+            x, y = (float(v) for v in np.clip(pos[i], r, size - r))
+            vx, vy = body.velocity
+            body.velocity = (vx if r <= pos[i, 0] <= size - r else 0.0, vy if r <= pos[i, 1] <= size - r else 0.0)
+            body.position = (x, y)
+            self.space.reindex_shapes_for_body(body)
+            pos[i] = (x, y)
+            self.put_back += 1
+
     def step(self, velocities: np.ndarray) -> dict[str, int]:
-        """Advance one env step with desired velocities (N + D, 2); return this step's contacts."""
+        """Advance one env step with desired velocities (N + D, 2), with the wall check; return
+        this step's contacts."""
         self._velocity_records[: self.n_bodies] = velocities
         self.advance()
+        if outside_paddock(self._positions_out, self.cfg.task.paddock_size):
+            self.put_back_inside()
         return self.contacts

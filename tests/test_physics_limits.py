@@ -79,6 +79,79 @@ def test_accepted_configs_keep_every_body_inside(overrides, n_sheep, preset, mod
     drive(env, seed, 80, mode)
 
 
+CROWD_THROUGH_WALL = [
+    # Accepted configs in which, before the wall check, a crowd pressed against a wall pushed a body's
+    # centre out of the paddock (found by the property test above: about 15 in 10,000 examples).
+    (
+        dict(dog_speed=1.0, sheep_speed=3.0, substeps=2, sheep_radius=1.75, dog_radius=2.0, sheep_mass=1.0)
+        | dict(dog_mass=1.0, elasticity=0.0, friction=0.0, wall_radius=1.0, iterations=1, n_dogs=2),
+        2,
+        "open",
+        "random",
+        1,
+    ),
+    (
+        dict(dog_speed=0.3333333333333333, sheep_speed=4.280686444800805, substeps=11, iterations=1, n_dogs=1)
+        | dict(sheep_radius=1.0522021364048557, dog_radius=1.0522021364048557, wall_radius=1.0522021364048557)
+        | dict(sheep_mass=926.2879406234812, dog_mass=72.16978202657144, elasticity=1.0, friction=0.01),
+        21,
+        "gate",
+        "random",
+        159088127,
+    ),
+    (
+        dict(dog_speed=2.762242605510273, sheep_speed=4.562845523974893, substeps=3, iterations=8, n_dogs=2)
+        | dict(sheep_radius=2.2703842233953857, dog_radius=1.9, wall_radius=1.616235683478085)
+        | dict(sheep_mass=499.2962163202032, dog_mass=579.6662162451311, elasticity=0.0, friction=0.1),
+        24,
+        "gate",
+        "random",
+        69,
+    ),
+    (
+        dict(dog_speed=5.109361598302744, sheep_speed=5.960445206072719, substeps=5, iterations=1, n_dogs=1)
+        | dict(sheep_radius=1.7673810017873253, dog_radius=2.3835119741462982, wall_radius=0.01)
+        | dict(sheep_mass=734.104614402823, dog_mass=348.47997426317977, elasticity=0.0, friction=0.408399237296008),
+        11,
+        "gate",
+        "ram",
+        912,
+    ),
+]
+
+
+@pytest.mark.parametrize(("overrides", "n_sheep", "preset", "mode", "seed"), CROWD_THROUGH_WALL)
+def test_a_body_pushed_through_a_wall_is_put_back_inside(overrides, n_sheep, preset, mode, seed):
+    env = ShepherdEnv(make_config(preset, n_sheep=n_sheep, **overrides))
+    drive(env, seed, 80, mode)
+    assert env.world.put_back > 0  # the solver did let a body through; the wall check caught it
+
+
+def test_the_wall_check_changes_no_default_episode():
+    from shepherd_phys.planner import PlannerShepherd
+    from shepherd_phys.rollout import run_episode
+
+    for n_sheep in (10, 100):
+        env = ShepherdEnv(n_sheep=n_sheep)
+        for seed in range(3):
+            run_episode(env, PlannerShepherd(env.config), seed)
+            assert env.world.put_back == 0
+
+
+def test_put_back_inside_moves_a_body_one_radius_inside_and_stops_its_outward_motion():
+    env = ShepherdEnv(n_sheep=2)
+    env.reset(seed=0)
+    world, size = env.world, env.config.task.paddock_size
+    body = world.bodies[0]
+    body.position, body.velocity = (size + 3.0, 40.0), (2.0, -1.0)
+    world.space.reindex_shapes_for_body(body)
+    world.step(np.zeros((3, 2)))
+    pos = world.positions()
+    assert world.put_back == 1
+    assert pos[0, 0] == size - env.config.sheep.radius and 0.0 < pos[0, 1] < size
+    assert body.velocity.x == 0.0
+
+
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(
     overrides=CONFIGS,

@@ -59,6 +59,19 @@ def test_random_actions_play_the_single_env_episodes_bit_for_bit(kwargs):
     assert truncations >= 6
 
 
+def test_a_body_put_back_inside_is_put_back_alike_in_the_batch():
+    """A config whose solver lets a body through a wall (tests/test_physics_limits.py): the batched
+    env's wall check puts it back exactly as the single env's does."""
+    from tests.test_physics_limits import CROWD_THROUGH_WALL
+
+    overrides, n_sheep, preset, _, seed = CROWD_THROUGH_WALL[1]
+    vec, ref = make_pair(1, n_sheep=n_sheep, preset=preset, **overrides)
+    rng = np.random.default_rng(seed)  # the actions the property test drove this config with
+    actions = [rng.uniform(-1.0, 1.0, (1, 2)) for _ in range(80)]
+    assert_same_episodes(vec, ref, seed=seed, steps=80, act=lambda t: actions[t])
+    assert sum(env.unwrapped.world.put_back for env in ref.envs) > 0
+
+
 @pytest.mark.parametrize("kwargs", [dict(n_sheep=10), dict(n_sheep=10, preset="gate", contacts=False)])
 def test_herded_episodes_end_in_success_bit_for_bit(kwargs):
     # The heuristic dog drives each flock to a near target: episodes terminate (and truncate)
