@@ -57,8 +57,9 @@ class _Spaces:
         worlds = [self._worlds[i] for i in envs]
         for world in worlds:
             world.advance()
-        for k in np.flatnonzero(outside_paddock(self.positions[envs], self._size)):  # World.step's wall check
-            worlds[k].put_back_inside()
+        if outside_paddock(self.positions.reshape(-1, 2), self._size):  # World.step's wall check, all at once
+            for k in np.flatnonzero(outside_paddock(self.positions[envs], self._size)):
+                worlds[k].put_back_inside()
         self.counts[envs] = [world.contact_counts for world in worlds]
 
 
