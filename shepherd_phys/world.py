@@ -221,10 +221,10 @@ class World:
         self._read_positions()
 
     def put_back_inside(self) -> None:
-        """Put every body whose centre left the paddock back inside, one radius from the walls it
-        crossed, its velocity's outward part removed, and the bound positions with it."""
+        """Put every body whose centre left the paddock back inside, at least one radius from each
+        wall (its velocity across a wall it was moved off set to 0), and the bound positions with it."""
         size, pos = self.cfg.task.paddock_size, self._positions_out
-        for i in np.flatnonzero(((pos < 0.0) | (pos > size)).any(axis=1)):
+        for i in np.flatnonzero(outside_paddock(pos[:, None], size)):  # each body as a paddock of one
             body, r = self.bodies[i], self._radii[i]
             x, y = (float(v) for v in np.clip(pos[i], r, size - r))
             vx, vy = body.velocity
