@@ -41,9 +41,7 @@ from agents.rl.networks import ActorPolicy
 
 def centre_distances(fmap: RBFFeatureMap, states: np.ndarray) -> np.ndarray:
     """Each state's distance to its nearest centre, in sigma."""
-    z = (fmap.flatten(states).astype(np.float64) - fmap.mean) / fmap.std
-    sq = (z * z).sum(1, keepdims=True) - 2.0 * z @ fmap.centres.T + (fmap.centres**2).sum(1)
-    return np.sqrt(np.maximum(sq, 0.0).min(1)) / fmap.sigma
+    return np.sqrt(fmap.squared_distances(states).min(1)) / fmap.sigma
 
 
 def audit(checkpoint: Path, demos: Demonstrations) -> tuple[list[dict[str, Any]], float]:

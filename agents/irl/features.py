@@ -126,15 +126,19 @@ class RBFFeatureMap:
         centres = km.cluster_centers_.astype(np.float64)
         return cls(mean, std, centres, rbf_sigma(centres), obs_shape, normalised, background_radius, background_feature)
 
+    def squared_distances(self, states: np.ndarray) -> np.ndarray:
+        """(B, K) squared distances of a batch of states (see :meth:`flatten`) to the centres, in
+        standardised coordinates (clipped at 0 against rounding)."""
+        z = (self.flatten(states).astype(np.float64) - self.mean) / self.std
+        return np.maximum((z * z).sum(1, keepdims=True) - 2.0 * z @ self.centres.T + (self.centres**2).sum(1), 0.0)
+
     def __call__(self, states: np.ndarray) -> np.ndarray:
         """Map a batch of states (B, ...) to (B, n_features) features, one state to (n_features,) (see
         :meth:`flatten`), same float dtype (float32 default)."""
         states = np.asarray(states)
         dtype = states.dtype if states.dtype in (np.float32, np.float64) else np.float32
         single = states.shape in (self.obs_shape, (len(self.mean),))
-        z = (self.flatten(states).astype(np.float64) - self.mean) / self.std
-        sq = (z * z).sum(1, keepdims=True) - 2.0 * z @ self.centres.T + (self.centres**2).sum(1)
-        log_phi = -np.maximum(sq, 0.0) / (2.0 * self.sigma**2)
+        log_phi = -self.squared_distances(states) / (2.0 * self.sigma**2)
         if self.background_radius > 0.0:
             log_phi = np.append(log_phi, np.full((len(log_phi), 1), -0.5 * self.background_radius**2), axis=1)
         if self.normalised:  # softmax of the log-Gaussians: no underflow far from every centre
