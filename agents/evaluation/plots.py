@@ -100,6 +100,20 @@ def plot_t_curve(
     return save_figure(fig, path)
 
 
+def _scatter_iterations(
+    ax: Axes, runs: Mapping[str, Sequence[Mapping[str, Any]]], x: str, y: str, x_scale: float = 1.0
+) -> None:
+    """One colour per run, one point per iteration at (``x_scale`` * row[x], row[y]): filled where it
+    herds (``success_rate`` >= 90 %), hollow where it does not."""
+    for k, (name, rows) in enumerate(runs.items()):
+        xs = x_scale * np.array([r[x] for r in rows], dtype=np.float64)
+        ys = np.array([r[y] for r in rows], dtype=np.float64)
+        herds = np.array([r["success_rate"] >= 0.9 for r in rows], dtype=np.bool_)
+        colour = f"C{k}"
+        ax.scatter(xs[herds], ys[herds], color=colour, label=name)
+        ax.scatter(xs[~herds], ys[~herds], facecolors="none", edgecolors=colour)
+
+
 def plot_saturation(runs: Mapping[str, Sequence[Mapping[str, Any]]], path: str | os.PathLike[str]) -> Path:
     """Each AL-IRL iteration's policy as a point: its actor's saturation (``actor_saturation``:
     the share of pre-tanh outputs beyond +-3 on the demonstrated states) against its Monte-Carlo
@@ -107,14 +121,8 @@ def plot_saturation(runs: Mapping[str, Sequence[Mapping[str, Any]]], path: str |
     per-iteration log (``history``; entries without a saturation, e.g. pi_0, are skipped)."""
     fig = new_figure(6, 4)
     ax = fig.add_subplot()
-    for k, (name, history) in enumerate(runs.items()):
-        rows = [h for h in history if "actor_saturation" in h]
-        saturation = np.array([h["actor_saturation"] for h in rows], dtype=np.float64)
-        steps = np.array([h["mean_steps"] for h in rows], dtype=np.float64)
-        herds = np.array([h["success_rate"] >= 0.9 for h in rows], dtype=np.bool_)
-        colour = f"C{k}"
-        ax.scatter(100 * saturation[herds], steps[herds], color=colour, label=name)
-        ax.scatter(100 * saturation[~herds], steps[~herds], facecolors="none", edgecolors=colour)
+    with_actor = {name: [h for h in history if "actor_saturation" in h] for name, history in runs.items()}
+    _scatter_iterations(ax, with_actor, "actor_saturation", "mean_steps", x_scale=100.0)
     ax.set_xlabel("actor saturated (% of pre-tanh outputs beyond ±3 on demonstrated states)")
     ax.set_ylabel("Monte-Carlo steps per episode")
     ax.set_title("AL-IRL iterations (filled: herds, ≥ 90 % success; hollow: fails)")
@@ -135,13 +143,7 @@ def plot_reward_sources(
     centre's feature whole."""
     fig = new_figure(6, 4)
     ax = fig.add_subplot()
-    for k, (name, rows) in enumerate(runs.items()):
-        distance = np.array([r["distance"] for r in rows], dtype=np.float64)
-        ratio = np.array([r["reward_ratio"] for r in rows], dtype=np.float64)
-        herds = np.array([r["success_rate"] >= 0.9 for r in rows], dtype=np.bool_)
-        colour = f"C{k}"
-        ax.scatter(distance[herds], ratio[herds], color=colour, label=name)
-        ax.scatter(distance[~herds], ratio[~herds], facecolors="none", edgecolors=colour)
+    _scatter_iterations(ax, runs, "distance", "reward_ratio")
     ax.axvline(demo_distance, color="grey", linestyle=":", label="demonstrated states (99 %)")
     ax.axhline(1.0, color="grey", linewidth=0.8)
     ax.set_xscale("log")
