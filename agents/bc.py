@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -37,6 +37,8 @@ from torch import nn
 from tqdm import tqdm
 
 from agents.data.demonstrations import Demonstrations
+from agents.logger import Logger, NullLogger
+from agents.seeding import check_training_seed
 
 if TYPE_CHECKING:
     from agents.rl.networks import ActorPolicy
@@ -109,6 +111,14 @@ class BCConfig:
             "patience": 50,
         }
         return cls(**{**base, **overrides})
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as JSON-able values (as stored in a checkpoint)."""
+        return {**asdict(self), "hidden": list(self.hidden)}
+
+    def with_seed(self, seed: int) -> BCConfig:
+        """This config for training seed ``seed``: its ``seed`` moved by ``seed`` (0: unchanged)."""
+        return replace(self, seed=self.seed + check_training_seed(seed))
 
 
 @dataclass
@@ -186,8 +196,12 @@ def _check_finite(actor: nn.Module, loss: float, epoch: int) -> None:
         )
 
 
-def train_bc(demos: Demonstrations, cfg: BCConfig = BCConfig(), progress: bool = True) -> BCResult:
-    """Fit an ``Actor`` to ``demos`` by minibatch MSE regression (``cfg.variant``; module docstring)."""
+def train_bc(
+    demos: Demonstrations, cfg: BCConfig = BCConfig(), progress: bool = True, logger: Logger | None = None
+) -> BCResult:
+    """Fit an ``Actor`` to ``demos`` by minibatch MSE regression (``cfg.variant``; module docstring).
+
+    ``logger`` receives ``bc/train_loss`` (and ``bc/val_loss``) per epoch."""
     from agents.rl.networks import Actor
 
     torch.set_num_threads(cfg.torch_threads)
@@ -207,6 +221,7 @@ def train_bc(demos: Demonstrations, cfg: BCConfig = BCConfig(), progress: bool =
         opt = torch.optim.AdamW(actor.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     else:
         opt = torch.optim.SGD(actor.parameters(), lr=cfg.lr, momentum=cfg.momentum)
+    logger = logger or NullLogger()
     losses, val_losses = [], []
     best_loss, best_epoch, best_state = math.inf, -1, None
     start = time.perf_counter()
@@ -222,9 +237,11 @@ def train_bc(demos: Demonstrations, cfg: BCConfig = BCConfig(), progress: bool =
             total += loss.item() * len(idx)
         losses.append(total / len(x))
         _check_finite(actor, losses[-1], epoch)
+        logger.scalar("bc/train_loss", losses[-1], epoch)
         if len(x_val):
             with torch.no_grad():
                 val_losses.append(nn.functional.mse_loss(actor(x_val), y_val).item())
+            logger.scalar("bc/val_loss", val_losses[-1], epoch)
             if val_losses[-1] < best_loss:
                 best_loss, best_epoch = val_losses[-1], epoch
                 best_state = {k: v.clone() for k, v in actor.state_dict().items()}
@@ -255,7 +272,7 @@ def save_bc(directory: str | Path, result: BCResult, cfg: BCConfig, demos: Demon
     meta: dict[str, Any] = {
         "env_config": demos.metadata["env_config"],
         "network": result.actor.network_spec(),
-        "config": asdict(cfg),
+        "config": cfg.to_dict(),
         "demonstrations": {"episodes": demos.n_episodes, "samples": demos.n_samples, "policy": demos.policy_name},
         "loss_curve": [float(v) for v in result.losses],
         "final_loss": float(result.losses[-1]),

@@ -15,7 +15,8 @@ directories left by processes that died. The directory belongs to the checkpoint
 files in it are dropped by the next save. A symbolic link to a directory is followed (the
 checkpoint goes into its target, the link stays).
 
-Validation: the kind must be one of ``agents.registry.KINDS``; ``validate_meta`` checks the
+Validation: the kind is the caller's to name (``agents.registry`` knows which kinds exist; this
+module imports nothing of it) and must be a plain name; ``validate_meta`` checks the
 metadata (the ``env_config`` and ``network`` blocks, network and replay sizes within the
 ``MAX_*`` bounds) before anything is allocated from it; file names listed in ``files`` must be
 plain names that stay inside the directory; tensors must be finite, on save and on load.
@@ -37,7 +38,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from agents.registry import KINDS
 from shepherd_phys.fileio import (
     MAX_NPZ_BYTES,
     check_writable_folder,
@@ -65,6 +65,16 @@ MAX_WIDTH = 1024
 MAX_BUFFER_SIZE = 5_000_000
 """Largest replay memory, in transitions (a few hundred MB)."""
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+_KIND = re.compile(r"[a-z][a-z0-9-]{0,31}")
+LOGS = "logs"
+"""The folder of a checkpoint that holds its run's learning curves and survives every save."""
+
+
+def check_kind(kind: Any) -> str:
+    """``kind`` if it is a plain kind name (lower-case letters, digits, dashes); ``ValueError`` otherwise."""
+    if not isinstance(kind, str) or not _KIND.fullmatch(kind):
+        raise ValueError(f"malformed checkpoint kind {kind!r}: expected a name like 'bc' or 'al-irl'")
+    return kind
 
 
 def _is_int(value: Any) -> bool:
@@ -147,12 +157,13 @@ def _real(directory: str | Path) -> Path:
 def check_checkpoint_dir(directory: str | Path) -> Path:
     """The real path a checkpoint can be saved to at ``directory``; ``ValueError`` before any work if not.
 
-    Refuses a file, a non-empty folder that is not a checkpoint, and a parent that cannot be written.
+    Refuses a file, a folder that is not a checkpoint and holds anything but a ``logs`` folder (a run
+    that logged before its first save), and a parent that cannot be written.
     """
     real = _real(directory)
     if real.exists() and not real.is_dir():
         raise ValueError(f"checkpoint folder {directory} exists and is not a folder")
-    if real.is_dir() and any(real.iterdir()) and not has_checkpoint(real):
+    if real.is_dir() and any(p.name != LOGS for p in real.iterdir()) and not has_checkpoint(real):
         raise ValueError(f"{directory} exists and is not a shepherd-phys checkpoint; refusing to replace it")
     check_writable_folder(real.parent, what=f"parent of checkpoint folder {directory}")
     return real
@@ -192,9 +203,11 @@ def save_checkpoint(
     tensors: dict[str, dict[str, Any]],
     arrays: dict[str, dict[str, np.ndarray]] | None = None,
 ) -> Path:
-    """Write a checkpoint into ``directory`` atomically (replacing any previous one)."""
-    if kind not in KINDS:
-        raise ValueError(f"unknown checkpoint kind {kind!r}; expected one of {KINDS}")
+    """Write a checkpoint into ``directory`` atomically (replacing any previous one).
+
+    A ``logs`` folder in the previous checkpoint (a run's learning curves, ``agents.logger``) is
+    carried into the new one; open log files keep writing to it."""
+    check_kind(kind)
     clash = [key for key in _RESERVED if key in meta]
     if clash:
         raise ValueError(f"meta keys {clash} are reserved by the checkpoint format")
@@ -226,6 +239,8 @@ def save_checkpoint(
         write_json_atomic(tmp / "checkpoint.json", {**header, **meta})
         if directory.exists():
             directory.rename(old)
+            if (old / LOGS).is_dir():
+                (old / LOGS).rename(tmp / LOGS)
         tmp.rename(directory)
     finally:
         if tmp.exists():
@@ -287,8 +302,10 @@ def load_checkpoint(directory: str | Path, expected_kind: str | None = None) -> 
     if header.get("version") != VERSION:
         raise ValueError(f"{header_path}: unsupported version {header.get('version')!r} (expected {VERSION})")
     kind = header.get("kind")
-    if kind not in KINDS:
-        raise ValueError(f"{header_path}: unknown kind {kind!r}")
+    try:
+        check_kind(kind)
+    except ValueError as exc:
+        raise ValueError(f"{header_path}: {exc}") from None
     if expected_kind is not None and kind != expected_kind:
         raise ValueError(f"{header_path}: checkpoint kind is {kind!r}, expected {expected_kind!r}")
     files = header.get("files")

@@ -16,6 +16,7 @@ TensorBoard event files in ``log_dir`` (``tensorboard --logdir DIR``), and hands
 from __future__ import annotations
 
 import csv
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -52,7 +53,7 @@ class RunLogger:
     """
 
     def __init__(self, log_dir: str | Path, echo: Callable[[str], Any] | None = None) -> None:
-        self.log_dir = Path(log_dir)
+        self.log_dir = Path(os.path.realpath(log_dir))  # through a symlink whose target does not exist yet
         self.log_dir.mkdir(parents=True, exist_ok=True)
         path = self.log_dir / CSV_NAME
         new = not path.exists() or path.stat().st_size == 0

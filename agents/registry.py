@@ -1,27 +1,50 @@
-"""The algorithms that train a policy, one entry per checkpoint kind.
+"""The algorithms that train a policy, one entry per checkpoint kind: the one door to training.
 
-An entry gives the algorithm's config class, how it trains (the run saves its checkpoint, with
-``agents.checkpoint.save_checkpoint`` under the entry's kind, into the output folder), how a
-checkpoint of its kind is loaded back, and the policy a checkpoint holds. The command line's
-``train`` and ``evaluate``, ``reproduce`` (through policy specs, ``agents.policies``) and checkpoint
-validation (``agents.checkpoint``) read it, so an algorithm is added here once, plus its flags in
+Every caller (``shepherd-phys train``, ``reproduce``, ``sweep``, the benchmarks) trains through
+``algorithm(kind).train(cfg.with_seed(s), data, out, logger)``: ``data`` is the demonstrations for
+an algorithm that learns from them (``needs_demos``) and the env config otherwise; the run leaves
+its checkpoint in ``out`` (saved with ``agents.checkpoint.save_checkpoint`` under the entry's kind)
+and returns a ``TrainResult``. Progress goes to the ``agents.logger.Logger`` (learning curves and
+lines for a person), never to stdout. An entry also says how a checkpoint of its kind is loaded
+back and which policy it holds, so an algorithm is added here once, plus its flags in
 ``shepherd_cli``. Every part is imported when it is used: reading the registry imports no torch.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from agents.logger import Logger, NullLogger
+
 if TYPE_CHECKING:
-    from agents.bc import BCConfig, BCResult
+    from agents.bc import BCConfig
     from agents.data.demonstrations import Demonstrations
-    from agents.irl.al_irl import ALIRLConfig, ALIRLResult
+    from agents.irl.al_irl import ALIRLConfig
     from agents.rl.ddpg import DDPG, DDPGConfig
     from agents.rl.networks import Actor, ActorPolicy
     from shepherd_phys.config import ShepherdConfig
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training run returns: where its checkpoint is, what it did, and the algorithm's own result."""
+
+    kind: str
+    checkpoint: Path
+    summary: dict[str, Any]
+    """JSON-able account of the run (its curves and choices; ``summary["text"]``: one line)."""
+    seconds: float
+    """Wall time of this call."""
+    native: Any
+    """The algorithm's own result (``BCResult``, the ``DDPG`` agent, ``ALIRLResult``)."""
+
+    def policy(self) -> ActorPolicy:
+        """The trained policy, as stored in the checkpoint."""
+        return algorithm(self.kind).policy(self.checkpoint)
 
 
 @dataclass(frozen=True)
@@ -35,12 +58,28 @@ class Algorithm:
     needs_demos: bool
     """Whether training reads demonstrations (else it learns from the env config alone)."""
     config: Callable[[], type]
-    """The config class (its defaults are the algorithm's)."""
-    train: Callable[..., Any]
-    """``train(cfg, out, *, demos= | env_config=, progress=, **options)``: train, leave the
-    checkpoint in ``out``, return the result (which has ``policy()``)."""
+    """The config class (its defaults are the algorithm's; ``with_seed(s)`` moves its seeds)."""
+    run: Callable[..., tuple[Any, dict[str, Any]]]
+    """``run(cfg, data, out, logger, progress, **options)`` -> (native result, summary)."""
     load: Callable[[str | Path], Any]
     """What a checkpoint of this kind restores (the actor network; a resumable agent for DDPG)."""
+
+    def train(
+        self,
+        cfg: Any,
+        data: Demonstrations | ShepherdConfig,
+        out: str | Path,
+        logger: Logger | None = None,
+        *,
+        progress: bool = False,
+        **options: Any,
+    ) -> TrainResult:
+        """Train with ``cfg`` on ``data`` into the checkpoint ``out``; progress to ``logger``."""
+        if not isinstance(cfg, self.config()):
+            raise ValueError(f"{self.kind}: expected a {self.config().__name__}, got {type(cfg).__name__}")
+        t0 = time.perf_counter()
+        native, summary = self.run(cfg, data, Path(out), logger or NullLogger(), progress, **options)
+        return TrainResult(self.kind, Path(out), summary, time.perf_counter() - t0, native)
 
     def policy(self, directory: str | Path) -> ActorPolicy:
         """The deterministic policy of a checkpoint of this kind: every kind stores its actor network
@@ -62,12 +101,28 @@ def _bc_config() -> type[BCConfig]:
     return BCConfig
 
 
-def _train_bc(cfg: BCConfig, out: str | Path, *, demos: Demonstrations, progress: bool = True) -> BCResult:
+def _run_bc(
+    cfg: BCConfig, demos: Demonstrations, out: Path, logger: Logger, progress: bool
+) -> tuple[Any, dict[str, Any]]:
     from agents.bc import save_bc, train_bc
 
-    result = train_bc(demos, cfg, progress=progress)
+    result = train_bc(demos, cfg, progress=progress, logger=logger)
     save_bc(out, result, cfg, demos)
-    return result
+    kept = (
+        f", kept epoch {result.best_epoch} (validation MSE {result.val_losses[result.best_epoch]:.4f})"
+        if result.val_losses is not None
+        else ""
+    )
+    summary = {
+        "epochs": len(result.losses),
+        "losses": result.losses.tolist(),
+        "val_losses": None if result.val_losses is None else result.val_losses.tolist(),
+        "seconds": result.seconds,
+        "text": f"{len(result.losses)} epochs ({cfg.variant} variant, lr {cfg.lr:g}, batch {cfg.batch_size}) on "
+        f"{demos.n_samples} pairs in {result.seconds:.1f} s, MSE {result.losses[0]:.4f} → {result.losses[-1]:.4f}"
+        f"{kept}",
+    }
+    return result, summary
 
 
 def _load_bc(directory: str | Path) -> Actor:
@@ -85,23 +140,36 @@ def _ddpg_config() -> type[DDPGConfig]:
     return DDPGConfig
 
 
-def _train_ddpg(
+def _run_ddpg(
     cfg: DDPGConfig,
-    out: str | Path,
-    *,
     env_config: ShepherdConfig,
-    progress: bool = True,
+    out: Path,
+    logger: Logger,
+    progress: bool,
     steps: int | None = None,
-    agent: DDPG | None = None,
-) -> DDPG:
-    """Train until ``steps`` env steps in all (default ``cfg.total_steps``), continuing ``agent``
-    (loaded from ``out``) if given; checkpoints into ``out`` as it goes and at the end."""
+    resume: bool = False,
+) -> tuple[DDPG, dict[str, Any]]:
+    """Train until ``steps`` env steps in all (default ``cfg.total_steps``); with ``resume``, continue
+    the checkpoint in ``out`` (its own config and world). Checkpoints into ``out`` as it goes."""
+    from agents.checkpoint import has_checkpoint
     from agents.rl.ddpg import DDPG
 
-    agent = DDPG(env_config, cfg) if agent is None else agent
+    agent = DDPG.load(out) if resume and has_checkpoint(out) else DDPG(env_config, cfg)
     total = steps if steps is not None else agent.cfg.total_steps
-    agent.learn(max(0, total - agent.global_step), progress=progress, checkpoint_dir=out)
-    return agent
+    agent.learn(max(0, total - agent.global_step), progress=progress, checkpoint_dir=out, logger=logger)
+    log = agent.log
+    last = log.episode_successes[-20:]
+    rate = sum(last) / len(last) if last else 0.0
+    speed = log.steps / log.wall_time if log.wall_time > 0 else 0.0
+    summary = {
+        "steps": agent.global_step,
+        "episodes": agent.episodes,
+        "steps_per_second": speed,
+        "train_success_last_20": rate,
+        "text": f"{agent.global_step} env steps ({agent.episodes} episodes, {speed:.0f} steps/s) on the env's "
+        f"Algorithm-2 reward; training success over the last {len(last)} episodes {rate:.0%}",
+    }
+    return agent, summary
 
 
 def _load_ddpg(directory: str | Path) -> DDPG:
@@ -119,19 +187,61 @@ def _al_irl_config() -> type[ALIRLConfig]:
     return ALIRLConfig
 
 
-def _train_al_irl(
+def _run_al_irl(
     cfg: ALIRLConfig,
-    out: str | Path,
-    *,
     demos: Demonstrations,
-    progress: bool = True,
+    out: Path,
+    logger: Logger,
+    progress: bool,
     bc_actor: dict | None = None,
     log_path: str | Path | None = None,
-) -> ALIRLResult:
+) -> tuple[Any, dict[str, Any]]:
     """Algorithm 1, resuming a checkpoint of the same config in ``out``."""
     from agents.irl.al_irl import train_al_irl
 
-    return train_al_irl(demos, cfg, out, progress=progress, bc_actor=bc_actor, log_path=log_path)
+    result = train_al_irl(demos, cfg, out, progress=progress, bc_actor=bc_actor, log_path=log_path, logger=logger)
+    return result, al_irl_summary(result, cfg)
+
+
+def al_irl_summary(al: Any, cfg: ALIRLConfig) -> dict[str, Any]:
+    """An AL-IRL run in numbers and words: t per iteration, the chosen iteration and its Monte-Carlo stats."""
+    iterations = len(al.t) - 1
+    init = "actor from BC (the paper's DNN)" if cfg.bc_init else "random actor"
+    chosen = al.stats[al.chosen]
+    extras = ""
+    if cfg.snapshot_every:
+        guard = " among those as successful as the starting actor" if cfg.success_guard else ""
+        extras += f", the snapshot (every {cfg.snapshot_every} steps) with the largest w·μ{guard}"
+    if cfg.goal_feature:
+        extras += ", the goal as its own feature"
+    closest = min(range(1, len(al.distances)), key=al.distances.__getitem__)
+    if cfg.selection_margin == 0 or al.chosen == closest:
+        choice = f"its μ is the closest to μ_E: distance {al.distances[al.chosen]:.3f}"
+    else:
+        choice = (
+            f"distance {al.distances[al.chosen]:.3f} to μ_E, within the margin {cfg.selection_margin:g} of the "
+            f"closest (iteration {closest}, {al.distances[closest]:.3f}), and the most successful, then fastest, "
+            "in Monte Carlo"
+        )
+    mc_last = cfg.mc_seed + cfg.mc_episodes - 1
+    return {
+        "t": list(al.t),
+        "epsilon": cfg.epsilon,
+        "chosen": al.chosen,
+        "distances": list(al.distances),
+        "history": al.stats,
+        "mc_seeds": [cfg.mc_seed, mc_last],
+        "ddpg_seed": cfg.ddpg.seed,
+        "seconds": al.wall_time,
+        "stop_reason": al.stop_reason,
+        "text": (
+            f"K = {cfg.k} RBF features, ε = {cfg.epsilon:g}; {iterations} iterations of {cfg.ddpg_steps} DDPG "
+            f"steps ({init}, {'warm start across iterations' if cfg.warm_start else 'fresh DDPG each iteration'}"
+            f"{extras}), μ(π) from {cfg.mc_episodes} Monte-Carlo episodes (seeds {cfg.mc_seed}..{mc_last}); "
+            f"stopped: {al.stop_reason}; returned iteration {al.chosen} ({choice}; Monte-Carlo success "
+            f"{chosen['success_rate']:.0%}, {chosen['mean_steps']:.1f} steps)"
+        ),
+    }
 
 
 def _load_al_irl(directory: str | Path) -> Actor:
@@ -150,7 +260,7 @@ ALGORITHMS: dict[str, Algorithm] = {
             "behavioural cloning (the paper's DNN, or as an imitation library trains it)",
             needs_demos=True,
             config=_bc_config,
-            train=_train_bc,
+            run=_run_bc,
             load=_load_bc,
         ),
         Algorithm(
@@ -158,7 +268,7 @@ ALGORITHMS: dict[str, Algorithm] = {
             "DDPG on the env's hand-designed reward",
             needs_demos=False,
             config=_ddpg_config,
-            train=_train_ddpg,
+            run=_run_ddpg,
             load=_load_ddpg,
         ),
         Algorithm(
@@ -166,7 +276,7 @@ ALGORITHMS: dict[str, Algorithm] = {
             "hybrid apprenticeship learning via IRL (Algorithm 1)",
             needs_demos=True,
             config=_al_irl_config,
-            train=_train_al_irl,
+            run=_run_al_irl,
             load=_load_al_irl,
         ),
     )

@@ -20,8 +20,9 @@ from pathlib import Path
 
 from agents.data.demonstrations import Demonstrations
 from agents.evaluation.metrics import evaluate
-from agents.irl.al_irl import ALIRLConfig, train_al_irl
+from agents.irl.al_irl import ALIRLConfig
 from agents.policies import load_policy
+from agents.registry import algorithm
 
 VARIANTS = {
     "hybrid": {},
@@ -82,7 +83,7 @@ def main() -> None:
     for variant in args.variant:
         out = Path(args.out) / variant
         t0 = time.perf_counter()
-        result = train_al_irl(demos, config(variant, extra), out, progress=False)
+        result = algorithm("al-irl").train(config(variant, extra), demos, out).native
         train_s = time.perf_counter() - t0
         test = _test(f"al-irl:{out}", env_config, args)
         line = {

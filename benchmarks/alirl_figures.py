@@ -2,7 +2,7 @@
 
     python benchmarks/alirl_figures.py --ckpt DIR --demos PATH.npz --out renders/alirl [--floor F]
 
-Writes ``fig3_t.png`` (``agents.evaluation.plots.plot_t_curve``) and ``reward_maps.png``
+Writes ``fig3_t.png`` (``agents.evaluation.plots.plot_t_over_seeds``) and ``reward_maps.png``
 (``agents.evaluation.plots.plot_reward_maps``: R = w . phi for theta^(1), theta^(2), ... beside the
 demonstrations' GCM paths) into ``--out``.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 
 from agents.checkpoint import load_checkpoint
 from agents.data.demonstrations import Demonstrations
-from agents.evaluation.plots import plot_reward_maps, plot_t_curve
+from agents.evaluation.plots import plot_reward_maps, plot_t_over_seeds
 from agents.irl.features import RBFFeatureMap
 
 
@@ -32,7 +32,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     n_trained = len(ckpt.meta["history"]) - 1  # thetas[i] was the reward of iteration i + 1
-    plot_t_curve(irl["t_history"], out / "fig3_t.png", chosen=int(ckpt.meta["chosen_index"]), floor=args.floor)
+    plot_t_over_seeds([irl["t_history"]], out / "fig3_t.png", floor=args.floor, chosen=[int(ckpt.meta["chosen_index"])])
     plot_reward_maps(
         fmap,
         list(irl["thetas"][:n_trained]),

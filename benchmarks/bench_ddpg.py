@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from typing import Any
 
@@ -34,7 +35,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from agents.rl.ddpg import DDPG, DDPGConfig
+from agents.registry import algorithm
+from agents.rl.ddpg import DDPGConfig
 from shepherd_phys.config import make_config
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.rollout import run_episodes
@@ -80,14 +82,13 @@ def bench_ours(config, args, seed: int) -> dict[str, float]:
         epsilon_start=0.0,
         seed=seed,
     )
-    agent = DDPG(config, cfg)
-    t0 = time.perf_counter()
-    agent.learn(args.steps, progress=not args.json)
-    seconds = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:  # training checkpoints as it goes (as `train ddpg` does)
+        trained = algorithm("ddpg").train(cfg, config, f"{tmp}/ddpg", progress=not args.json, steps=args.steps)
+        policy = trained.policy()
     return {
-        "steps_per_s": args.steps / seconds,
-        "seconds": seconds,
-        **evaluate(config, agent.policy(), args.eval_episodes, args.eval_seed),
+        "steps_per_s": args.steps / trained.seconds,
+        "seconds": trained.seconds,
+        **evaluate(config, policy, args.eval_episodes, args.eval_seed),
     }
 
 

@@ -22,15 +22,16 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import json
+import tempfile
 import time
 from collections.abc import Callable
 
 import numpy as np
 
-from agents.bc import BCConfig, train_bc
+from agents.bc import BCConfig
 from agents.data.demonstrations import record_demonstrations
 from agents.evaluation.metrics import DEFAULT_TEST_SEED
-from agents.rl.networks import ActorPolicy
+from agents.registry import algorithm
 from shepherd_phys.batch_rollout import run_batched_episodes
 from shepherd_phys.config import make_config
 from shepherd_phys.env import ShepherdEnv
@@ -86,9 +87,10 @@ def main() -> None:
     os.sched_setaffinity(0, {core})
     config = make_config()
     demos = record_demonstrations(config, StrombomShepherd(config), args.demos, seed=0, progress=False)
-    actor = train_bc(demos, BCConfig(epochs=args.epochs), progress=False).actor
+    with tempfile.TemporaryDirectory() as tmp:
+        bc = algorithm("bc").train(BCConfig(epochs=args.epochs), demos, f"{tmp}/bc").policy()
     rows = [
-        compare("bc", lambda: ActorPolicy(actor, name="bc"), config, args.episodes, args.num_envs, clock),
+        compare("bc", lambda: bc, config, args.episodes, args.num_envs, clock),
         compare("strombom", lambda: StrombomShepherd(config), config, args.episodes, args.num_envs, clock),
         compare("planner", lambda: PlannerShepherd(config), config, args.episodes, args.num_envs, clock),
     ]

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -194,27 +193,33 @@ def refuse_existing(out: Path, resume: bool) -> None:
         raise ValueError(f"{out} already holds a checkpoint; pass --resume to continue it or choose another --out")
 
 
+def _train_logger(args: argparse.Namespace) -> Any:
+    """The run's logger: curves in ``--log-dir`` (default ``OUT/logs``, kept across checkpoint saves),
+    lines on the terminal above the progress bars."""
+    from tqdm import tqdm
+
+    from agents.checkpoint import LOGS
+    from agents.logger import RunLogger
+
+    return RunLogger(args.log_dir or Path(args.out) / LOGS, echo=tqdm.write)
+
+
 def train_bc(args: argparse.Namespace) -> int:
     """``shepherd-phys train bc --demos SOURCE --out DIR [--variant paper|library] [--epochs N] [--lr LR]
-    [--seed S]``."""
+    [--seed S] [--log-dir DIR]``."""
     from agents.registry import algorithm
 
     bc = algorithm("bc")
-    given = {name: getattr(args, name, None) for name in ("epochs", "lr", "seed")}
+    given = {name: getattr(args, name, None) for name in ("epochs", "lr")}
     given = {name: value for name, value in given.items() if value is not None}
     config = bc.config()
     cfg = config.library(**given) if getattr(args, "variant", "paper") == "library" else config(**given)
     demonstrations = load_demonstrations(args.demos)
-    result = bc.train(cfg, args.out, demos=demonstrations, progress=not getattr(args, "no_progress", False))
-    kept = (
-        f", kept epoch {result.best_epoch} (val {result.val_losses[result.best_epoch]:.4f})"
-        if result.val_losses is not None
-        else ""
-    )
-    print(
-        f"bc ({cfg.variant}): {demonstrations.n_samples} pairs, {len(result.losses)} epochs in {result.seconds:.1f}s, "
-        f"loss {result.losses[0]:.4f} -> {result.losses[-1]:.4f}{kept}; saved to {args.out}"
-    )
+    with _train_logger(args) as logger:
+        result = bc.train(
+            cfg.with_seed(args.seed), demonstrations, args.out, logger, progress=not getattr(args, "no_progress", False)
+        )
+    print(f"bc ({cfg.variant}): {result.summary['text']}; saved to {args.out}")
     return 0
 
 
@@ -243,8 +248,6 @@ def train_ddpg(args: argparse.Namespace) -> int:
     has already reached. Flags left as ``None`` take the defaults (10 sheep, ``open``, seed 0)
     for a new run.
     """
-    import numpy as np
-
     from agents.checkpoint import has_checkpoint
     from agents.registry import algorithm
 
@@ -273,25 +276,17 @@ def train_ddpg(args: argparse.Namespace) -> int:
             sheep=10 if args.sheep is None else args.sheep, preset=args.preset or "open", max_steps=args.max_steps
         )
         agent, env_config = None, env_config_from_args(fresh)
-        cfg = ddpg.config()(seed=0 if args.seed is None else args.seed)
-    agent = ddpg.train(cfg, out, env_config=env_config, progress=True, steps=args.steps, agent=agent)
-    log = agent.log
-    last = slice(-20, None)
-    successes = log.episode_successes[last]
-    rate = 100.0 * sum(successes) / len(successes) if successes else float("nan")
-    mean_return = float(np.mean(log.episode_returns[last])) if successes else float("nan")
-    steps_per_s = log.steps / log.wall_time if log.wall_time > 0 else float("nan")
-    print(
-        f"ddpg: {agent.global_step} steps, {agent.episodes} episodes, {steps_per_s:.0f} steps/s; "
-        f"last {len(successes)} episodes: success {rate:.0f} %, mean return {mean_return:.2f}; checkpoint {out}"
-    )
+        cfg = ddpg.config()().with_seed(0 if args.seed is None else args.seed)
+    with _train_logger(args) as logger:
+        result = ddpg.train(cfg, env_config, out, logger, progress=True, steps=args.steps, resume=agent is not None)
+    print(f"ddpg: {result.summary['text']}; checkpoint {out}")
     return 0
 
 
 def train_al_irl(args: argparse.Namespace) -> int:
     """``shepherd-phys train al-irl --demos SOURCE --out DIR [--seed S] [--resume] [--pure] [--bc DIR]
     [--iterations N] [--ddpg-steps N] [--mc-episodes N] [--pre-activation-weight LAMBDA] [--background-radius R]
-    [--no-background-feature] [--log PATH.json]``."""
+    [--no-background-feature] [--log PATH.json] [--log-dir DIR]``."""
     import dataclasses
 
     from agents.bc import load_bc_actor_state
@@ -302,15 +297,9 @@ def train_al_irl(args: argparse.Namespace) -> int:
     refuse_existing(out, getattr(args, "resume", False))
     config = al_irl.config()
     base = config.pure() if getattr(args, "pure", False) else config()
-    # --seed moves every seeded part: K-means, BC and DDPG (whose episode seeds stay clear of demos and tests)
-    ddpg_overrides: dict[str, Any] = {"seed": base.ddpg.seed + args.seed}
+    overrides: dict[str, Any] = {}
     if getattr(args, "pre_activation_weight", None) is not None:
-        ddpg_overrides["pre_activation_weight"] = args.pre_activation_weight
-    overrides: dict[str, Any] = {
-        "seed": args.seed,
-        "bc": dataclasses.replace(base.bc, seed=base.bc.seed + args.seed),
-        "ddpg": dataclasses.replace(base.ddpg, **ddpg_overrides),
-    }
+        overrides["ddpg"] = dataclasses.replace(base.ddpg, pre_activation_weight=args.pre_activation_weight)
     for flag, name in (
         ("iterations", "max_iterations"),
         ("ddpg_steps", "ddpg_steps"),
@@ -320,19 +309,21 @@ def train_al_irl(args: argparse.Namespace) -> int:
     ):
         if getattr(args, flag, None) is not None:
             overrides[name] = getattr(args, flag)
-    cfg = dataclasses.replace(base, **overrides)
+    cfg = dataclasses.replace(base, **overrides).with_seed(args.seed)  # moves every seeded part
     bc_dir = getattr(args, "bc", None)
     bc_actor = load_bc_actor_state(bc_dir) if bc_dir and cfg.bc_init else None
     demonstrations = load_demonstrations(args.demos)
-    result = al_irl.train(
-        cfg,
-        out,
-        demos=demonstrations,
-        progress=not getattr(args, "no_progress", False),
-        bc_actor=bc_actor,
-        log_path=getattr(args, "log", None),
-    )
-    print(f"al-irl: saved to {out} (chosen iteration {result.chosen}, {result.wall_time:.0f}s)")
+    with _train_logger(args) as logger:
+        result = al_irl.train(
+            cfg,
+            demonstrations,
+            out,
+            logger,
+            progress=not getattr(args, "no_progress", False),
+            bc_actor=bc_actor,
+            log_path=getattr(args, "log", None),
+        )
+    print(f"al-irl: {result.summary['text']}; saved to {out} ({result.seconds:.0f}s)")
     return 0
 
 
@@ -369,36 +360,55 @@ def evaluate(args: argparse.Namespace) -> int:
 
 
 def reproduce(args: argparse.Namespace) -> int:
-    """``shepherd-phys reproduce [--out renders/reproduce] [--quick] [--demos SOURCE]``."""
+    """``shepherd-phys reproduce [--out renders/reproduce] [--quick] [--seeds K] [--workers N]
+    [--address HEAD:PORT] [--demos SOURCE]``."""
+    import dataclasses
+
     from agents.checkpoint import check_checkpoint_dir
-    from agents.evaluation.metrics import TABLE_HEADER, format_row
-    from agents.evaluation.reproduce import QUICK, ReproduceConfig, checkpoint_dirs
+    from agents.evaluation.report import bar_checks
     from agents.evaluation.reproduce import reproduce as run_reproduce
+    from agents.evaluation.rows import LEARNED, QUICK, ReproduceConfig, checkpoint_dir
+    from agents.evaluation.seed_stats import format_interval
 
     out = Path(args.out)
-    for path in checkpoint_dirs(out).values():  # before any stage runs, not when the first checkpoint is saved
-        check_checkpoint_dir(path)
     cfg = QUICK if args.quick else ReproduceConfig()
+    cfg = dataclasses.replace(
+        cfg,
+        **{k: v for k, v in (("seeds", args.seeds), ("workers", args.workers)) if v is not None},
+    )
+    for key in LEARNED:  # before any task runs, not when the first checkpoint is saved
+        for s in range(cfg.seeds):
+            check_checkpoint_dir(checkpoint_dir(out, key, s))
     command = " ".join(
         [
             "shepherd-phys reproduce",
             f"--out {args.out}",
             *(["--quick"] if args.quick else []),
+            *([f"--seeds {args.seeds}"] if args.seeds else []),
             *([f"--demos {args.demos}"] if args.demos else []),
         ]
     )
     demos_path = Path(args.demos) if args.demos else None
-    if args.demos and args.demos.startswith(MINARI_PREFIX):  # the jobs read one .npz: copy the dataset into the run
+    if args.demos and args.demos.startswith(MINARI_PREFIX):  # the tasks read one .npz: copy the dataset into the run
         demos_path = out / "demos.npz"
         load_demonstrations(args.demos).save(demos_path)
-    t0 = time.perf_counter()
     results = run_reproduce(
-        out, cfg, demos_path, quick=args.quick, progress=not getattr(args, "no_progress", False), command=command
+        out,
+        cfg,
+        demos_path,
+        quick=args.quick,
+        progress=not getattr(args, "no_progress", False),
+        command=command,
+        address=args.address,
     )
-    print(TABLE_HEADER)
-    for row in results["setups"]:
-        print(format_row(row["label"], row))
-    print(" | ".join(f"{stage} {sec:.1f} s" for stage, sec in results["stage_seconds"].items()))
-    print(f"report: {out / 'report.md'}")
-    print(f"total wall time: {time.perf_counter() - t0:.1f} s")
+    print("| setup | steps: IQM over seeds [95 % CI] | success: IQM [95 % CI] |")
+    for row in results["rows"]:
+        st = row["stats"]
+        print(
+            f"| {row['label']} | {format_interval(st['mean_steps']['iqm'])} "
+            f"| {format_interval(st['success_rate']['iqm'], 0, percent=True)} |"
+        )
+    met = [m for _, m, _ in bar_checks(results)]
+    print(f"targets met: {sum(met)} of {len(met)}; report: {out / 'report.md'}")
+    print(f"total wall time: {results['wall_seconds']:.1f} s")
     return 0

@@ -16,6 +16,9 @@ from collections.abc import Callable, Sequence
 
 MAX_SEED = 2**32 - 1
 """Largest seed accepted on the command line (seeds of later episodes count up from it)."""
+MAX_TRAINING_SEEDS = 1001
+"""Most training seeds of a reproduce run (``agents.seeding.MAX_TRAINING_SEED`` + 1; the command
+line imports nothing of ``agents`` before it runs a command)."""
 
 
 def _integer(text: str, low: int, high: int | None, rule: str) -> int:
@@ -32,6 +35,11 @@ def _integer(text: str, low: int, high: int | None, rule: str) -> int:
 def count(text: str) -> int:
     """An integer >= 1 (episodes, steps, epochs, iterations, sheep)."""
     return _integer(text, 1, None, "must be an integer >= 1")
+
+
+def training_seeds(text: str) -> int:
+    """A number of training seeds: an integer in 1..MAX_TRAINING_SEEDS."""
+    return _integer(text, 1, MAX_TRAINING_SEEDS, f"must be an integer in 1..{MAX_TRAINING_SEEDS}")
 
 
 def seed(text: str) -> int:
@@ -113,6 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
         "validation-selected weights (default %(default)s)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--log-dir", default=None, metavar="DIR", help="learning curves (CSV + TensorBoard) here (default: OUT/logs)"
+    )
     p.set_defaults(handler="shepherd_cli.commands:train_bc", out_kind="checkpoint")
 
     p = train.add_parser("ddpg", help="DDPG on the env's hand-designed reward")
@@ -125,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue from the checkpoint in --out, with its env and seed (differing flags are refused)",
     )
     _add_env_args(p, sheep_default=None, preset_default=None)
+    p.add_argument(
+        "--log-dir", default=None, metavar="DIR", help="learning curves (CSV + TensorBoard) here (default: OUT/logs)"
+    )
     p.set_defaults(handler="shepherd_cli.commands:train_ddpg", out_kind="checkpoint")
 
     p = train.add_parser("al-irl", help="hybrid apprenticeship learning via IRL (Algorithm 1)")
@@ -161,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--log", default=None, metavar="PATH.json", help="write the per-iteration log here")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--log-dir", default=None, metavar="DIR", help="learning curves (CSV + TensorBoard) here (default: OUT/logs)"
+    )
     p.set_defaults(handler="shepherd_cli.commands:train_al_irl", out_kind="checkpoint")
 
     p = sub.add_parser("evaluate", help="evaluate a policy on test episodes (Table III columns)")
@@ -179,9 +196,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(handler="shepherd_cli.commands:evaluate")
 
-    p = sub.add_parser("reproduce", help="the whole paper end to end, with report.md")
+    p = sub.add_parser("reproduce", help="the whole paper end to end over training seeds, with report.md")
     p.add_argument("--out", default="renders/reproduce", help="output directory (default %(default)s)")
     p.add_argument("--quick", action="store_true", help="a smoke run with tiny budgets")
+    p.add_argument(
+        "--seeds",
+        type=training_seeds,
+        default=None,
+        metavar="K",
+        help="train every learned row with training seeds 0..K-1 (default 5; --quick: 2)",
+    )
+    p.add_argument("--workers", type=count, default=None, help="Ray workers, tasks at once (default: one per core)")
+    p.add_argument(
+        "--address", default=None, metavar="HEAD:PORT", help="run the tasks on this Ray cluster (a trusted network)"
+    )
     p.add_argument(
         "--demos", default=None, help="use these demonstrations, .npz or minari:DATASET_ID (e.g. human ones)"
     )
@@ -244,6 +272,8 @@ def preflight(args: argparse.Namespace) -> None:
         check_video_path(args.video)
     if getattr(args, "log", None):
         check_writable_file(args.log, ".json", what="--log")
+    if getattr(args, "log_dir", None):
+        check_writable_folder(args.log_dir, what="--log-dir")
 
 
 def _one_line(exc: BaseException) -> str:

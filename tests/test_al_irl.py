@@ -300,3 +300,70 @@ def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, m
 def test_config_refuses_feature_settings_that_cannot_work(overrides, message) -> None:
     with pytest.raises(ValueError, match=message):
         ALIRLConfig(**overrides)
+
+
+class RecordingLogger:
+    """The lines and scalars a trainer reports."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.scalars: list[tuple[str, float, int]] = []
+
+    def scalar(self, tag: str, value: float, step: int) -> None:
+        self.scalars.append((tag, value, step))
+
+    def info(self, text: str) -> None:
+        self.lines.append(text)
+
+    def at(self, step: int) -> dict[str, float]:
+        return {tag: value for tag, value, s in self.scalars if s == step}
+
+
+def test_progress_goes_to_the_logger_and_nothing_is_printed(tiny_run, tmp_path, capsys) -> None:
+    demos, cfg, *_ = tiny_run
+    first = dataclasses.replace(cfg, max_iterations=1)
+    logger = RecordingLogger()
+    result = train_al_irl(demos, first, tmp_path / "ckpt", progress=False, logger=logger)
+    assert capsys.readouterr().out == ""
+    base = {f"al_irl/{tag}" for tag in ("t", "distance", "mc_success", "mc_steps", "mc_reward_per_action")}
+    extra = {f"al_irl/{tag}" for tag in ("w_mu_policy", "w_mu_demonstrator", "actor_saturation", "ddpg_seconds")}
+    assert set(logger.at(0)) == base  # pi_0: no RL step
+    assert set(logger.at(1)) == base | extra
+    assert {step for _, _, step in logger.scalars} == {0, 1}
+    for i in (0, 1):
+        s = result.stats[i]
+        assert logger.at(i)["al_irl/t"] == result.t[i] and logger.at(i)["al_irl/distance"] == result.distances[i]
+        assert logger.at(i)["al_irl/mc_success"] == s["success_rate"]
+        assert logger.at(i)["al_irl/mc_steps"] == s["mean_steps"]
+        assert logger.at(i)["al_irl/mc_reward_per_action"] == s["reward_per_action"]
+    assert logger.at(1)["al_irl/w_mu_policy"] == result.stats[1]["reward_policy"]
+    assert [line.split(":")[0] for line in logger.lines] == ["al-irl iteration 0", "al-irl iteration 1", "al-irl"]
+    assert logger.lines[-1].startswith(f"al-irl: chose iteration {result.chosen}")
+
+    resumed = RecordingLogger()  # a resumed run reports only its new iterations
+    train_al_irl(demos, cfg, tmp_path / "ckpt", progress=False, logger=resumed)
+    assert capsys.readouterr().out == ""
+    assert {step for _, _, step in resumed.scalars} == {2} and resumed.lines[0].startswith("al-irl iteration 2:")
+
+
+@pytest.mark.parametrize("base", [ALIRLConfig(), ALIRLConfig.pure()], ids=["hybrid", "pure"])
+def test_with_seed_moves_every_seed_and_zero_changes_nothing(base: ALIRLConfig) -> None:
+    assert base.with_seed(0) == base
+    moved = base.with_seed(3)
+    assert moved.seed == base.seed + 3 and moved.mc_seed == base.mc_seed + 3_000
+    assert moved.bc.seed == base.bc.seed + 3 and moved.ddpg.seed == base.ddpg.seed + 3
+    back = dataclasses.replace(moved, seed=base.seed, mc_seed=base.mc_seed, bc=base.bc, ddpg=base.ddpg)
+    assert back == base  # nothing but the seeds moves
+    assert dataclasses.replace(moved.ddpg, seed=base.ddpg.seed) == base.ddpg
+    assert dataclasses.replace(moved.bc, seed=base.bc.seed) == base.bc
+    assert base.with_seed(np.int64(3)) == moved
+    last = base.with_seed(1_000)  # the Monte-Carlo seeds stay clear of the demonstration and test seeds
+    for cfg in (base, last):
+        mc = set(range(cfg.mc_seed, cfg.mc_seed + cfg.mc_episodes))
+        assert not mc & set(range(20)) and not mc & set(range(5_000, 5_050))
+
+
+@pytest.mark.parametrize("s", [-1, 1.5, True, "2", None, 1_001])
+def test_with_seed_refuses_what_is_not_a_seed(s) -> None:
+    with pytest.raises(ValueError, match="training seed must be an integer in"):
+        ALIRLConfig().with_seed(s)

@@ -63,7 +63,8 @@ def test_missing_header_refused(tmp_path):
     [
         ({"format": "something-else", "version": 1, "kind": "bc"}, "format"),
         ({"format": "shepherd-phys-checkpoint", "version": 99, "kind": "bc"}, "version"),
-        ({"format": "shepherd-phys-checkpoint", "version": 1, "kind": "ppo"}, "kind"),
+        ({"format": "shepherd-phys-checkpoint", "version": 1, "kind": "../ppo"}, "malformed checkpoint kind"),
+        ({"format": "shepherd-phys-checkpoint", "version": 1, "kind": ["bc"]}, "malformed checkpoint kind"),
         ({"format": "shepherd-phys-checkpoint", "version": 1, "kind": "bc"}, "files"),
     ],
 )
@@ -128,11 +129,11 @@ def test_missing_listed_file_refused(tmp_path):
         load_checkpoint(tmp_path / "ck")
 
 
-def test_reserved_meta_and_unknown_kind_refused_on_save(tmp_path):
+def test_reserved_meta_and_malformed_kind_refused_on_save(tmp_path):
     with pytest.raises(ValueError, match="reserved"):
         save_checkpoint(tmp_path / "ck", "bc", {"format": "x"}, {})
-    with pytest.raises(ValueError, match="kind"):
-        save_checkpoint(tmp_path / "ck", "ppo", {}, {})
+    with pytest.raises(ValueError, match="malformed checkpoint kind"):
+        save_checkpoint(tmp_path / "ck", "PPO/x", {}, {})
 
 
 def test_save_refuses_to_replace_a_folder_that_is_not_a_checkpoint(tmp_path):

@@ -97,9 +97,10 @@ def test_builtin_policies_load() -> None:
 def test_figures_are_written(tmp_path: Path) -> None:
     from agents.evaluation.plots import (
         plot_bc_loss,
+        plot_performance_profiles,
         plot_reward_sources,
         plot_saturation,
-        plot_t_curve,
+        plot_t_over_seeds,
         plot_trajectories,
     )
 
@@ -107,7 +108,13 @@ def test_figures_are_written(tmp_path: Path) -> None:
     ep = _episode([0.1] * 30, True, 5000)
     paths = [
         plot_bc_loss({"train": np.exp(-np.arange(50) / 10) + 0.1}, tmp_path / "fig2.png"),
-        plot_t_curve([40.0, 12.0, 5.0, 2.5], tmp_path / "fig3.png"),
+        plot_t_over_seeds([[40.0, 12.0, 5.0, 2.5], [41.0, 9.0]], tmp_path / "fig3.png", floor=2.4, chosen=[3, 1]),
+        plot_performance_profiles(
+            {"A": np.linspace(1, 0, 11)},
+            {"A": np.stack([np.linspace(1, 0, 11)] * 2)},
+            np.linspace(0, 1, 11),
+            tmp_path / "pp.png",
+        ),
         plot_trajectories({"A": ep, "B": ep}, cfg, tmp_path / "fig4.png"),
         plot_saturation(
             {
@@ -132,7 +139,7 @@ def test_figures_are_written(tmp_path: Path) -> None:
     ]
     for path in paths:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    names = ["fig2.png", "fig3.png", "fig4.png", "saturation.png", "sources.png"]
+    names = ["fig2.png", "fig3.png", "fig4.png", "pp.png", "saturation.png", "sources.png"]
     assert sorted(p.name for p in tmp_path.iterdir()) == names  # no temp files
 
 

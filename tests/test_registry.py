@@ -28,12 +28,15 @@ def test_the_registry_lists_every_kind_that_checkpoints_policy_specs_and_the_cli
         save_checkpoint(tmp_path / kind, kind, meta, {"w": state})
         assert load_checkpoint(tmp_path / kind, expected_kind=kind).kind == kind
         assert parse_spec(f"{kind}:{tmp_path / kind}") == (kind, tmp_path / kind)
-    with pytest.raises(ValueError, match="unknown checkpoint kind"):
-        save_checkpoint(tmp_path / "x", "x", meta, {"w": state})
+    for bad in ("", "X", "../x", "a b", 3, None):  # the checkpoint module checks a kind's form, not the registry
+        with pytest.raises(ValueError, match="malformed checkpoint kind"):
+            save_checkpoint(tmp_path / "x", bad, meta, {"w": state})
     header = tmp_path / "bc" / "checkpoint.json"
     header.write_text(json.dumps({**json.loads(header.read_text()), "kind": "x"}))
-    with pytest.raises(ValueError, match="unknown kind 'x'"):
-        load_checkpoint(tmp_path / "bc")
+    with pytest.raises(ValueError, match="checkpoint kind is 'x', expected 'bc'"):
+        load_checkpoint(tmp_path / "bc", expected_kind="bc")
+    with pytest.raises(ValueError, match="checkpoint kind is 'x'"):
+        algorithm("bc").policy(tmp_path / "bc")
     with pytest.raises(ValueError, match="bad policy spec"):
         parse_spec(f"x:{tmp_path}")
     with pytest.raises(ValueError, match="unknown algorithm 'x'; known: bc, ddpg, al-irl"):
@@ -87,9 +90,13 @@ def test_each_kind_trains_saves_and_loads_back_through_the_registry(tmp_path, de
     cfg = _tiny_config(kind)
     assert isinstance(cfg, entry.config())
     out = tmp_path / kind
-    data = {"demos": demos} if entry.needs_demos else {"env_config": ENV, "steps": 150}
-    result = entry.train(cfg, out, progress=False, **data)
+    data, options = (demos, {}) if entry.needs_demos else (ENV, {"steps": 150})
+    logger = RecordingLogger()
+    result = entry.train(cfg, data, out, logger, **options)
 
+    assert result.kind == kind and result.checkpoint == out and result.seconds > 0
+    assert isinstance(result.summary["text"], str) and json.loads(json.dumps(result.summary)) == result.summary
+    assert logger.scalars, "training reports its learning curve to the logger"
     ckpt = load_checkpoint(out)
     assert ckpt.kind == kind and ckpt.env_config() == ENV
     trained = result.policy()
@@ -103,4 +110,33 @@ def test_each_kind_trains_saves_and_loads_back_through_the_registry(tmp_path, de
         np.testing.assert_array_equal(stored.act(o), trained.act(o))
     if kind == "ddpg":
         agent = entry.load(out)
-        assert agent.global_step == result.global_step == 150 and agent.episodes == result.episodes
+        assert agent.global_step == result.native.global_step == 150 and agent.episodes == result.native.episodes
+
+
+class RecordingLogger:
+    def __init__(self) -> None:
+        self.scalars: list[tuple[str, float, int]] = []
+        self.lines: list[str] = []
+
+    def scalar(self, tag: str, value: float, step: int) -> None:
+        self.scalars.append((tag, value, step))
+
+    def info(self, text: str) -> None:
+        self.lines.append(text)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_train_refuses_another_algorithms_config(tmp_path, kind: str) -> None:
+    other = next(k for k in KINDS if algorithm(k).config() is not algorithm(kind).config())
+    with pytest.raises(ValueError, match=f"{kind}: expected a"):
+        algorithm(kind).train(_tiny_config(other), ENV, tmp_path / "x")
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_with_seed_moves_the_seed_and_zero_changes_nothing(kind: str) -> None:
+    cfg = _tiny_config(kind)
+    assert cfg.with_seed(0) == cfg
+    assert cfg.with_seed(2).seed == cfg.seed + 2
+    for bad in (-1, True, 0.5, "1", 10**6):
+        with pytest.raises(ValueError, match="training seed"):
+            cfg.with_seed(bad)

@@ -1,4 +1,5 @@
-"""``reproduce --quick`` end to end, and the report writer on fake results."""
+"""``reproduce``: Table III over training seeds, end to end (``--quick``), resuming, and the report
+writer on hand-made results."""
 
 from __future__ import annotations
 
@@ -8,104 +9,152 @@ from pathlib import Path
 
 import pytest
 
+from agents.evaluation import seed_stats
+
+
+@pytest.fixture(autouse=True)
+def _fewer_bootstrap_draws(monkeypatch):
+    """The report's statistics with 200 bootstrap draws instead of 2,000 (seconds, not tens of seconds)."""
+    monkeypatch.setattr(seed_stats, "BOOTSTRAP_REPS", 200)
+
+
 from agents.evaluation.report import PAPER_TABLE_III, bar_checks, render_report
+from agents.evaluation.rows import LEARNED, QUICK, ROWS, ReproduceConfig, checkpoint_dir, row_config
 
 
-def _fake_results() -> dict:
+def _test(steps: float, success: float = 1.0, rpa: float = 0.14) -> dict:
+    return {
+        "episodes": 5,
+        "first_seed": 5000,
+        "success_rate": success,
+        "mean_steps": steps,
+        "std_steps": 3.0,
+        "reward_per_action": rpa,
+        "std_reward_per_action": 0.01,
+        "per_episode": {"steps": [steps] * 5, "success": [success == 1.0] * 5},
+    }
+
+
+def _training(t: list[float], herd: float = 1.0) -> dict:
+    history = [{"distance": v + 0.2, "success_rate": herd if i else 0.0, "mean_steps": 200.0} for i, v in enumerate(t)]
+    return {
+        "text": "ok",
+        "t": t,
+        "epsilon": 2.0,
+        "chosen": len(t) - 1,
+        "history": history,
+        "losses": [1.0, 0.5],
+        "val_losses": None,
+    }
+
+
+def _fake_results(hybrid_steps=(210.0, 212.0, 214.0), pure_t=(40.0, 20.0, 7.0)) -> dict:
+    """Three training seeds; the demonstrator takes 220 steps; BC 230; hybrid and pure as given."""
     from shepherd_phys.config import make_config
 
-    def row(key: str, label: str, rpa: float, steps: float, success: float) -> dict:
-        return {
-            "key": key,
-            "label": label,
-            "video": f"videos/{key}.mp4",
-            "episodes": 5,
-            "first_seed": 5000,
-            "success_rate": success,
-            "mean_steps": steps,
-            "std_steps": 3.0,
-            "reward_per_action": rpa,
-            "std_reward_per_action": 0.01,
-        }
-
-    def al(t: list[float]) -> dict:
-        return {
-            "summary": "al-irl ok",
-            "t": t,
-            "mc_seeds": [20000, 20009],
-            "chosen": len(t) - 1,
-            "epsilon": 2.0,
-            "history": [{"distance": d + 0.2, "success_rate": 1.0, "mean_steps": 200.0} for d in t],
-        }
-
+    steps = {
+        "demonstrator": [220.0],
+        "strombom": [230.0],
+        "bc": [230.0, 231.0, 232.0],
+        "bc-library": [280.0, 281.0, 282.0],
+        "ddpg": [225.0, 226.0, 227.0],
+        "ddpg-paper": [400.0, 410.0, 420.0],
+        "al-irl": list(hybrid_steps),
+        "al-irl-pure": [225.0, 226.0, 227.0],
+    }
+    rows = []
+    for row in ROWS:
+        floor = {"expert_vs_mc": 2.5, "mc_vs_mc": 2.4}
+        t = list(pure_t) if row.key == "al-irl-pure" else [40.0, 9.0, 3.0]
+        runs = [
+            {
+                "seed": s,
+                "test": _test(v),
+                "training": _training(t) if row.kind else None,
+                "noise_floor": floor if row.kind == "al-irl" else None,
+                "checkpoint": f"checkpoints/{row.key}/seed{s}" if row.kind else None,
+            }
+            for s, v in enumerate(steps[row.key])
+        ]
+        rows.append(
+            {
+                "key": row.key,
+                "label": row.label,
+                "kind": row.kind,
+                "exact": row.kind is None,
+                "video": f"videos/{row.key}.mp4",
+                "seeds": [run["seed"] for run in runs],
+                "runs": runs,
+                "stats": seed_stats.row_statistics([run["test"] for run in runs]),
+            }
+        )
+    speeds = {r["key"]: seed_stats.speed(steps[r["key"]], 220.0) for r in rows}
     return {
         "command": "shepherd-phys reproduce --quick",
         "quick": True,
         "env_config": make_config("open").to_dict(),
         "demonstrations": {"source": "recorded", "policy": "planner", "episodes": 3, "samples": 650, "first_seed": 0},
         "test": {"episodes": 5, "first_seed": 5000},
-        "setups": [
-            row("demonstrator", "Demonstrator (planner)", 0.145, 215.0, 1.0),
-            row("bc", "DNN (BC)", 0.05, 600.0, 0.6),
-            row("bc-library", "BC (library)", 0.12, 280.0, 1.0),
-            row("al-irl", "Hybrid AL-IRL", 0.146, 210.0, 1.0),
-            row("al-irl-pure", "AL-IRL as published (pure)", 0.14, 230.0, 1.0),
-        ],
-        "bc": {"bc": {"label": "DNN (BC)", "summary": "bc ok"}},
-        "ddpg": {"summary": "ddpg ok"},
-        "al_irl": {
-            **al([40.0, 9.0, 3.0]),
-            "noise_floor": {
-                "expert_vs_mc": 2.5,
-                "mc_vs_mc": 2.4,
-                "demonstrator": "planner",
-                "mc_episodes": 20,
-                "seeds": [[20000, 20019], [30000, 30019]],
-            },
+        "training_seeds": [0, 1, 2],
+        "rows": rows,
+        "improvement": {
+            "al-irl over bc": seed_stats.probability_of_improvement(speeds["al-irl"], speeds["bc"]),
+            "al-irl over demonstrator": seed_stats.probability_of_improvement(speeds["al-irl"], speeds["demonstrator"]),
         },
-        "al_irl_pure": al([40.0, 20.0, 7.0]),
-        "figures": {
-            "bc_loss": "fig2.png",
-            "t_curve": "fig3.png",
-            "t_curve_pure": "fig3p.png",
-            "trajectories": "fig4.png",
-        },
-        "checkpoints": {"bc": "checkpoints/bc"},
-        "stage_seconds": {"imitation": 1.0, "pure": 2.0},
+        "figures": {"t_curve": "fig3.png", "performance_profile": "pp.png", "trajectories": "fig4.png"},
+        "task_seconds": {"al-irl seed 0": 1.0},
         "workers": 2,
         "wall_seconds": 3.5,
     }
 
 
-def test_report_has_both_tables_the_targets_and_every_file() -> None:
-    results = _fake_results()
-    text = render_report(results)
+def test_report_has_the_paper_table_ours_over_seeds_the_per_seed_table_and_every_file() -> None:
+    text = render_report(_fake_results())
     for row in PAPER_TABLE_III:
         assert f"| {row['label']} | {row['reward_per_action']:.3f} ± {row['std_reward_per_action']:.3f}" in text
-    assert "| Hybrid AL-IRL | 0.146 ± 0.010 | 210.0 ± 3.0 | 100 % |" in text
-    assert "| DNN (BC) | 0.050 ± 0.010 | 600.0 ± 3.0 | 60 % |" in text
-    for name in ("fig2.png", "fig3.png", "fig3p.png", "fig4.png", "videos/bc.mp4", "checkpoints/bc"):
+    assert "| Demonstrator | exact | 100 % | 220.0 ± 3.0 (over episodes) |" in text
+    assert re.search(r"\| Hybrid AL-IRL \| 3 \| 100 \[100, 100\] % \| 212\.0 \[210\.\d, 214\.0\] \|", text)
+    assert "| Hybrid AL-IRL | 210.0 (100 %) | 212.0 (100 %) | 214.0 (100 %) |" in text
+    assert "- al-irl over bc: 1.00 [1.00, 1.00]" in text
+    for name in ("fig3.png", "pp.png", "fig4.png", "videos/al-irl.mp4", "al-irl:checkpoints/al-irl/seed2"):
         assert name in text
-    assert "| **total** | **3.5** |" in text
-    assert "| 2 ← returned | 3.000 | 3.200 | 100 % | 200.0 |" in text
+    assert "bit for bit the same on every machine" in text
 
 
-def test_targets_are_judged_against_the_demonstrator_and_the_noise_floor() -> None:
-    results = _fake_results()
-    checks = [(claim, met) for claim, met, _ in bar_checks(results)]
-    # demonstrator; pure 230 <= 1.10 x 215; hybrid 210 <= 1.05 x 215; hybrid rpa; library BC 280 <= 290;
-    # t falls 5-fold from 40 within 5 iterations (hybrid 3, pure 7 <= 8); floor 2.5 <= 5; t ends within
-    # 1.5 x floor (hybrid 3.0 <= 3.75, pure 7.0 > 3.75); the time
-    assert [met for _, met in checks] == [True, True, True, True, True, True, True, True, True, False, True], checks
-    results["setups"][3]["mean_steps"] = 230.0  # > 1.05 x 215
-    results["al_irl"]["t"] = [40.0, 30.0, 20.0]
-    results["wall_seconds"] = 901.0
-    met = [m for _, m, _ in bar_checks(results)]
-    assert met == [True, True, False, True, True, False, True, True, False, False, False]
+def _met(results: dict, prefix: str) -> bool:
+    (met,) = [m for claim, m, _ in bar_checks(results) if claim.startswith(prefix)]
+    return met
+
+
+def test_targets_are_judged_on_the_seed_distribution() -> None:
+    good = _fake_results()
+    assert _met(good, "hybrid AL-IRL: 100 %")  # IQM 212 <= 0.97 x 220 = 213.4
+    assert _met(good, "hybrid AL-IRL: the returned policy is faster")  # 3 of 3 seeds
+    assert _met(good, "hybrid AL-IRL: probability of improvement over BC")
+    assert _met(good, "DDPG (env reward)")  # every seed 100 %, IQM 226 <= 230
+    assert _met(good, "Fig. 3 (pure): t falls")  # 7 <= 40 / 5 in every seed
+    assert _met(good, "pure AL-IRL: 100 %")  # IQM 226 <= 1.05 x 220 = 231
+    slow = _fake_results(hybrid_steps=(210.0, 240.0, 250.0), pure_t=(40.0, 30.0, 20.0))
+    assert not _met(slow, "hybrid AL-IRL: 100 %")  # IQM 240 > 213.4
+    assert not _met(slow, "hybrid AL-IRL: the returned policy is faster")  # 1 of 3 seeds
+    assert not _met(slow, "Fig. 3 (pure): t falls")
+
+
+def test_with_seed_zero_is_the_row_config_and_every_seed_moves_the_training():
+    cfg = ReproduceConfig()
+    for key in LEARNED:
+        base = row_config(key, cfg)
+        assert base.with_seed(0) == base
+        assert base.with_seed(1) != base
+    with pytest.raises(ValueError, match="no learned row"):
+        row_config("strombom", cfg)
+    for bad in ({"seeds": 0}, {"seeds": True}, {"test_episodes": 0}, {"workers": -1}, {"seeds": 5000}):
+        with pytest.raises(ValueError, match="ReproduceConfig"):
+            ReproduceConfig(**bad)
 
 
 def test_demonstrator_labels() -> None:
-    from agents.evaluation.reproduce import demonstrator_label
+    from agents.evaluation.rows import demonstrator_label
 
     assert demonstrator_label("planner") == "Demonstrator (planner)"
     assert demonstrator_label("strombom") == "Demonstrator (Strömbom heuristic)"
@@ -113,34 +162,45 @@ def test_demonstrator_labels() -> None:
 
 
 @pytest.mark.slow
-def test_reproduce_quick_writes_every_file(tmp_path: Path) -> None:
+def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_path: Path) -> None:
     from shepherd_cli.main import main
 
     out = tmp_path / "run"
-    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
     report = (out / "report.md").read_text(encoding="utf-8")
     results = json.loads((out / "results.json").read_text(encoding="utf-8"))
     linked = re.findall(r"\]\(([^)]+)\)", report)
-    assert {"fig2_bc_loss.png", "fig3_t_per_iteration.png", "fig3_t_pure.png", "fig4_trajectories.png"} <= set(linked)
+    for name in (
+        "fig2_bc_loss.png",
+        "fig3_t_curve.png",
+        "fig3_t_curve_pure.png",
+        "fig4_trajectories.png",
+        "fig_performance_profile.png",
+    ):
+        assert name in linked
     for rel in linked:
         assert (out / rel).stat().st_size > 0, rel
-    keys = ["demonstrator", "strombom", "bc", "bc-library", "ddpg", "al-irl", "al-irl-pure"]
-    assert [row["key"] for row in results["setups"]] == keys
-    for key in keys:
-        assert (out / "videos" / f"{key}.mp4").stat().st_size > 0
-    for name in ("bc", "bc-library", "ddpg", "al-irl", "al-irl-pure"):
-        assert (out / "checkpoints" / name / "checkpoint.json").is_file()
-    for row in results["setups"]:
-        assert row["episodes"] == 5 and row["per_episode"]["seeds"] == [5000, 5001, 5002, 5003, 5004]
-    assert len(results["al_irl"]["t"]) >= 2 and len(results["al_irl_pure"]["t"]) >= 2
-    assert results["wall_seconds"] > 0 and set(results["stage_seconds"]) >= {"imitation", "pure", "ddpg", "heuristics"}
-
-
-def test_the_report_says_how_the_returned_iteration_was_picked():
-    from agents.evaluation.reproduce import _choice
-
-    distances = [28.1, 4.48, 8.13, 9.52, 3.91]  # iteration 0 is pi_0
-    assert "closest" in _choice(0.0, distances, 4) and "3.910" in _choice(0.0, distances, 4)
-    within = _choice(2.0, distances, 1)
-    assert "within the margin 2" in within and "iteration 4, 3.910" in within and "4.480" in within
-    assert _choice(2.0, distances, 4).startswith("its μ is the closest")
+    assert [row["key"] for row in results["rows"]] == [row.key for row in ROWS]
+    for row in results["rows"]:
+        assert (out / "videos" / f"{row['key']}.mp4").stat().st_size > 0
+        assert row["seeds"] == ([0] if row["exact"] else list(range(QUICK.seeds)))
+        for run in row["runs"]:
+            assert run["test"]["per_episode"]["seeds"] == [5000, 5001, 5002, 5003, 5004]
+    for key in LEARNED:
+        for s in range(QUICK.seeds):
+            assert (checkpoint_dir(out, key, s) / "checkpoint.json").is_file()
+            assert (out / "logs" / key / f"seed{s}" / "scalars.csv").stat().st_size > 0
+    # a second run trains nothing: every task's file matches its fingerprint
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json")}
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
+    assert {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json")} == stamps
+    assert json.loads((out / "results.json").read_text())["rows"] == results["rows"]
+    # a forged task file is not merged: it is rerun
+    forged = out / "tasks" / "bc" / "seed0.json"
+    data = json.loads(forged.read_text())
+    data["test"]["mean_steps"] = 1.0
+    data["fingerprint"] = "0" * 64
+    forged.write_text(json.dumps(data))
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
+    again = json.loads((out / "results.json").read_text())
+    assert again["rows"] == results["rows"]

@@ -4,12 +4,12 @@ failing cells, bad specs and the tables."""
 from __future__ import annotations
 
 import csv
-import logging
 
 import pytest
 import ray
 
 from agents.sweeps.jobs import CONTACT_COLUMNS, run_cell
+from agents.sweeps.ray_runtime import init_ray
 from agents.sweeps.sweep import (
     SweepSpec,
     aggregate,
@@ -26,7 +26,7 @@ from shepherd_cli.main import main
 @pytest.fixture(scope="module")
 def local_ray():
     """One local Ray for the module; ``run_sweep`` uses it and leaves it running."""
-    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
+    init_ray(None, workers=2)  # the embedded, loopback-only Ray
     yield
     ray.shutdown()
 

@@ -62,41 +62,105 @@ def plot_bc_loss(losses: Mapping[str, Sequence[float]], path: str | os.PathLike[
     return save_figure(fig, path)
 
 
-def plot_t_curve(
-    t_values: Sequence[float],
+def plot_t_over_seeds(
+    t_runs: Sequence[Sequence[float]],
     path: str | os.PathLike[str],
+    title: str = "AL-IRL",
     epsilon: float = 2.0,
-    chosen: int | None = None,
     floor: float | None = None,
+    chosen: Sequence[int] | None = None,
 ) -> Path:
-    """Fig. 3: t = ||mu_E - mu_bar|| per AL-IRL iteration (0: the random initial policy pi_0),
-    with the stop threshold epsilon, if given the iteration whose policy was returned, and if given
-    the noise floor (||mu_E - mu|| of the demonstrator itself, ``agents.irl.al_irl.noise_floor``)."""
-    t = np.asarray(t_values, dtype=np.float64)
+    """Fig. 3 over training seeds: t = ||mu_E - mu_bar|| per AL-IRL iteration (0: the random initial
+    policy pi_0), one thin line per seed, their median and min-max band, the stop threshold epsilon
+    and, if given, the noise floor (``agents.irl.al_irl.noise_floor``) and each run's returned iteration.
+
+    A run that stopped early keeps its last t for the later iterations (it would not have moved)."""
+    if not t_runs or not all(len(t) for t in t_runs):
+        raise ValueError("plot_t_over_seeds needs at least one non-empty run")
+    width = max(len(t) for t in t_runs)
+    t = np.array([list(run) + [run[-1]] * (width - len(run)) for run in t_runs], dtype=np.float64)
+    iterations = np.arange(width)
     fig = new_figure(6, 4)
     ax = fig.add_subplot()
-    iterations = np.arange(len(t))
-    ax.plot(iterations, t, marker="o", label="t")
+    for k, run in enumerate(t_runs):
+        ax.plot(
+            np.arange(len(run)),
+            run,
+            color="tab:blue",
+            alpha=0.35,
+            linewidth=1,
+            label="one training seed" if k == 0 else None,
+        )
+    if len(t_runs) > 1:
+        ax.fill_between(
+            iterations, t.min(axis=0), t.max(axis=0), color="tab:blue", alpha=0.15, label="min–max over seeds"
+        )
+    ax.plot(iterations, np.median(t, axis=0), marker="o", color="tab:blue", label=f"median of {len(t_runs)} seed(s)")
     ax.axhline(epsilon, color="grey", linestyle="--", label=f"ε = {epsilon:g}")
     if floor is not None:
-        ax.axhline(floor, color="tab:red", linestyle="--", label=f"noise floor: ‖μ_E − μ(demonstrator)‖ = {floor:.1f}")
+        ax.axhline(floor, color="tab:red", linestyle="--", label=f"noise floor ‖μ_E − μ(demonstrator)‖ = {floor:.1f}")
     if chosen is not None:
+        picks = [(c, t_runs[k][c]) for k, c in enumerate(chosen)]
         ax.plot(
-            chosen,
-            t[chosen],
-            marker="*",
-            markersize=14,
-            color="tab:orange",
-            linestyle="none",
-            label=f"returned policy (iteration {chosen})",
+            *zip(*picks), marker="*", markersize=12, color="tab:orange", linestyle="none", label="returned iteration"
         )
     ax.set_xlabel("AL-IRL iteration (0: random initial policy π₀)")
     ax.set_ylabel("t = ‖μ_E − μ̄‖")
     ax.set_xticks(iterations)
     ax.set_ylim(bottom=0)
-    ax.set_title("Distance to the demonstrator's feature expectation")
+    ax.set_title(f"{title}: distance to the demonstrator's feature expectation")
     ax.grid(True, alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def plot_performance_profiles(
+    profiles: Mapping[str, np.ndarray],
+    cis: Mapping[str, np.ndarray],
+    taus: np.ndarray,
+    path: str | os.PathLike[str],
+) -> Path:
+    """Performance profiles (``agents.evaluation.seed_stats.performance_profiles``): the fraction of
+    training runs whose demonstrator-normalised speed exceeds tau, with its 95 % bootstrap band."""
+    fig = new_figure(7, 4)
+    ax = fig.add_subplot()
+    for k, (name, profile) in enumerate(profiles.items()):
+        ax.plot(taus, profile, color=f"C{k}", label=name)
+        ax.fill_between(taus, cis[name][0], cis[name][1], color=f"C{k}", alpha=0.15)
+    ax.axvline(1.0, color="grey", linestyle="--", linewidth=1)
+    ax.set_xlabel("τ: demonstrator's steps / run's steps (1 = as fast as the demonstrator)")
+    ax.set_ylabel("fraction of training runs with score > τ")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title("Performance profiles over training seeds")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    return save_figure(fig, path)
+
+
+def plot_learning_curves(
+    runs: Mapping[str, Mapping[str, Sequence[tuple[int, float]]]],
+    tags: Sequence[str],
+    path: str | os.PathLike[str],
+    smooth: int = 1,
+) -> Path:
+    """One panel per tag of ``agents.logger`` scalars (``read_scalars``), one line per run: ``runs``
+    maps a run's name to its curves. ``smooth`` > 1 draws a running mean over that many points."""
+    fig = new_figure(4.5 * len(tags), 3.6)
+    for k, tag in enumerate(tags):
+        ax = fig.add_subplot(1, len(tags), k + 1)
+        for j, (name, curves) in enumerate(runs.items()):
+            if tag not in curves:
+                continue
+            steps, values = (np.asarray(v, dtype=np.float64) for v in zip(*curves[tag]))
+            if smooth > 1 and len(values) >= smooth:
+                values = np.convolve(values, np.ones(smooth) / smooth, mode="valid")
+                steps = steps[smooth - 1 :]
+            ax.plot(steps, values, color=f"C{j}", label=name, marker="o" if len(values) < 12 else None)
+        ax.set_title(tag)
+        ax.set_xlabel("iteration" if tag.startswith("al_irl/") else "env step")
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     return save_figure(fig, path)
 
 

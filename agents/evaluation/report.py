@@ -2,7 +2,9 @@
 
 The report is a pure function of the results, so it can be regenerated or tested without
 training anything. Paper figures are the seed paper's Table III (Human demonstrator, 20 episodes;
-DNN and Hybrid AL-IRL, 50 test episodes each).
+DNN and Hybrid AL-IRL, 50 test episodes each). Ours is a distribution over training seeds: every
+learned row's targets are judged on the IQM over seeds (``agents.evaluation.seed_stats``), with its
+95 % confidence interval beside it, never on one draw.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from agents.evaluation.metrics import TABLE_HEADER, format_row
+from agents.evaluation.seed_stats import format_interval
 
 PAPER_TABLE_III: list[dict[str, Any]] = [
     {
@@ -43,106 +46,187 @@ PAPER_TABLE_III: list[dict[str, Any]] = [
 TARGETS = {
     "demonstrator_steps": 225.0,
     "demonstrator_std": 20.0,
-    "pure_steps_ratio": 1.10,
-    "hybrid_steps_ratio": 1.05,
-    "hybrid_rpa_ratio": 0.95,
     "bc_library_steps": 290.0,
+    "ddpg_steps": 230.0,
+    "hybrid_steps_ratio": 0.97,
+    "hybrid_improvement_over_bc": 0.75,
+    "hybrid_faster_than_bc_share": 0.8,
+    "pure_steps_ratio": 1.05,
     "t_fall": 5.0,
     "t_iterations": 5,
-    "floor_ratio": 1.5,
+    "herd_share": 0.9,
     "floor": 5.0,
-    "wall_seconds": 900.0,
+    "floor_ratio": 1.5,
+    "minutes_per_seed": 8.0,
 }
-"""The bar a reproduce run is held to (issue 8)."""
+"""The bar a reproduce run is held to (issues 8, 17 and 18), judged over training seeds."""
+
+EXACT_NOTE = (
+    "Exact rows (the demonstrator and the Strömbom heuristic) are simulator replays: bit for bit the same on "
+    "every machine (tested). Learned rows are bit for bit the same on one machine, but only statistically "
+    "across CPU types: BLAS kernels round differently on different CPUs, and training amplifies the last "
+    "bit into a different policy. Hence every learned row is trained on several seeds and reported as a "
+    "distribution (IQM and mean over seeds, each with a 95 % stratified bootstrap confidence interval, from rliable)."
+)
+
+
+def _rows(results: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    return {row["key"]: row for row in results["rows"]}
+
+
+def _iqm(row: dict[str, Any], metric: str = "mean_steps", digits: int = 1, percent: bool = False) -> str:
+    return f"IQM {format_interval(row['stats'][metric]['iqm'], digits, percent)}"
+
+
+def _every_seed_succeeds(row: dict[str, Any]) -> bool:
+    return all(v == 1.0 for v in row["stats"]["success_rate"]["per_seed"])
+
+
+def _successes(row: dict[str, Any]) -> str:
+    per = row["stats"]["success_rate"]["per_seed"]
+    return f"100 % success in {sum(v == 1.0 for v in per)} of {len(per)} seeds"
+
+
+def _t_checks(name: str, row: dict[str, Any]) -> list[tuple[str, bool, str]]:
+    """Fig. 3 in every seed: t falls, later iterations herd, t ends near the noise floor."""
+    tg = TARGETS
+    runs = row["runs"]
+    n = tg["t_iterations"]
+    falls = [
+        min(run["training"]["t"][1 : n + 1], default=run["training"]["t"][0]) <= run["training"]["t"][0] / tg["t_fall"]
+        for run in runs
+    ]
+    herds = []
+    for run in runs:
+        later = [h["success_rate"] >= tg["herd_share"] for h in run["training"]["history"][2:]]
+        herds.append(bool(later) and sum(later) >= len(later) / 2)
+    checks = [
+        (
+            f"Fig. 3 ({name}): t falls ≥ {tg['t_fall']:g}-fold from t₀ within {n} iterations, in every seed",
+            all(falls),
+            f"{sum(falls)} of {len(runs)} seeds; t₀ → min: "
+            + ", ".join(
+                f"{run['training']['t'][0]:.1f} → {min(run['training']['t'][1:], default=run['training']['t'][0]):.1f}"
+                for run in runs
+            ),
+        ),
+        (
+            f"{name}: later iterations (2, 3, ...) herd (≥ {100 * tg['herd_share']:.0f} % Monte-Carlo success) "
+            "in at least half of them, in most seeds",
+            sum(herds) > len(runs) / 2,
+            f"{sum(herds)} of {len(runs)} seeds",
+        ),
+    ]
+    floors = [run["noise_floor"]["expert_vs_mc"] for run in runs if run.get("noise_floor")]
+    if floors:
+        ends = [run["training"]["t"][-1] <= tg["floor_ratio"] * run["noise_floor"]["expert_vs_mc"] for run in runs]
+        checks.append(
+            (
+                f"Fig. 3 ({name}): t ends within {tg['floor_ratio']:g} × that seed's noise floor, in every seed",
+                all(ends),
+                f"{sum(ends)} of {len(runs)} seeds; t_end / floor "
+                + ", ".join(
+                    f"{run['training']['t'][-1]:.2f} / {run['noise_floor']['expert_vs_mc']:.2f}" for run in runs
+                ),
+            )
+        )
+    return checks
 
 
 def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
-    """Each target of the bar: (claim, met, measured)."""
-    setups = {s["key"]: s for s in results["setups"]}
-    demo = setups.get("demonstrator")
-    checks: list[tuple[str, bool, str]] = []
+    """Each target of the bar: (claim, met, measured), judged on the distribution over training seeds."""
+    rows = _rows(results)
+    demo = rows.get("demonstrator")
     if demo is None:
-        return checks
-
-    def steps(row: dict[str, Any]) -> str:
-        return f"{100 * row['success_rate']:.0f} %, {row['mean_steps']:.1f} ± {row['std_steps']:.1f} steps"
-
+        return []
     tg = TARGETS
-    checks.append(
+    demo_steps = demo["stats"]["mean_steps"]["mean"][0]
+    test = demo["runs"][0]["test"]
+    checks = [
         (
             f"demonstrator: 100 % success, mean steps ≤ {tg['demonstrator_steps']:g}, std ≤ {tg['demonstrator_std']:g}",
-            demo["success_rate"] == 1.0
-            and demo["mean_steps"] <= tg["demonstrator_steps"]
-            and demo["std_steps"] <= tg["demonstrator_std"],
-            steps(demo),
+            test["success_rate"] == 1.0
+            and test["mean_steps"] <= tg["demonstrator_steps"]
+            and test["std_steps"] <= tg["demonstrator_std"],
+            f"{100 * test['success_rate']:.0f} %, {test['mean_steps']:.1f} ± {test['std_steps']:.1f} steps",
         )
-    )
-    for key, name, ratio in (
-        ("al-irl-pure", "pure AL-IRL", tg["pure_steps_ratio"]),
-        ("al-irl", "hybrid AL-IRL", tg["hybrid_steps_ratio"]),
-    ):
-        if key in setups:
-            row = setups[key]
+    ]
+    if "bc-library" in rows:
+        row = rows["bc-library"]
+        checks.append(
+            (
+                f"library BC: 100 % success in every seed, IQM steps ≤ {tg['bc_library_steps']:g}",
+                _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= tg["bc_library_steps"],
+                f"{_successes(row)}, {_iqm(row)}",
+            )
+        )
+    if "ddpg" in rows:
+        row = rows["ddpg"]
+        checks.append(
+            (
+                f"DDPG (env reward): 100 % success in every seed, IQM steps ≤ {tg['ddpg_steps']:g}",
+                _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= tg["ddpg_steps"],
+                f"{_successes(row)}, {_iqm(row)}",
+            )
+        )
+    if "al-irl" in rows:
+        row = rows["al-irl"]
+        bound = tg["hybrid_steps_ratio"] * demo_steps
+        checks.append(
+            (
+                f"hybrid AL-IRL: 100 % success in every seed, IQM steps ≤ {tg['hybrid_steps_ratio']:.2f} × the "
+                f"demonstrator's ({bound:.1f})",
+                _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= bound,
+                f"{_successes(row)}, {_iqm(row)}",
+            )
+        )
+        poi = results["improvement"].get("al-irl over bc")
+        if poi is not None:
             checks.append(
                 (
-                    f"{name}: 100 % success, mean steps ≤ {ratio:.2f} × the demonstrator's "
-                    f"({ratio * demo['mean_steps']:.1f})",
-                    row["success_rate"] == 1.0 and row["mean_steps"] <= ratio * demo["mean_steps"],
-                    steps(row),
+                    f"hybrid AL-IRL: probability of improvement over BC (the paper's DNN, its start) ≥ "
+                    f"{tg['hybrid_improvement_over_bc']:g}",
+                    poi[0] >= tg["hybrid_improvement_over_bc"],
+                    format_interval(poi, 2),
                 )
             )
-    if "al-irl" in setups:
-        rpa, bound = setups["al-irl"]["reward_per_action"], tg["hybrid_rpa_ratio"] * demo["reward_per_action"]
-        checks.append(
-            (
-                f"hybrid AL-IRL: reward per action ≥ {tg['hybrid_rpa_ratio']:.2f} × the demonstrator's ({bound:.3f})",
-                rpa >= bound,
-                f"{rpa:.3f}",
-            )
-        )
-    if "bc-library" in setups:
-        row = setups["bc-library"]
-        checks.append(
-            (
-                f"library BC: 100 % success, mean steps ≤ {tg['bc_library_steps']:g}",
-                row["success_rate"] == 1.0 and row["mean_steps"] <= tg["bc_library_steps"],
-                steps(row),
-            )
-        )
-    for key, name in (("al_irl", "hybrid"), ("al_irl_pure", "pure")):
-        al = results.get(key)
-        if not al:
-            continue
-        t, n = al["t"], tg["t_iterations"]
-        early = min(t[1 : n + 1]) if len(t) > 1 else t[0]
-        checks.append(
-            (
-                f"Fig. 3 ({name}): t falls ≥ {tg['t_fall']:g}-fold from t₀ within {n} iterations",
-                early <= t[0] / tg["t_fall"],
-                " → ".join(f"{x:.1f}" for x in t),
-            )
-        )
-    floor = (results.get("al_irl") or {}).get("noise_floor")
-    if floor:
-        f = floor["expert_vs_mc"]
-        checks.append((f"noise floor ≤ {tg['floor']:g}", f <= tg["floor"], f"{f:.2f}"))
-        for key, name in (("al_irl", "hybrid"), ("al_irl_pure", "pure")):
-            if results.get(key):
-                last = results[key]["t"][-1]
-                f = (results[key].get("noise_floor") or floor)["expert_vs_mc"]  # each variant's own mu
-                checks.append(
-                    (
-                        f"Fig. 3 ({name}): t ends within {tg['floor_ratio']:g} × the noise floor "
-                        f"({tg['floor_ratio'] * f:.2f})",
-                        last <= tg["floor_ratio"] * f,
-                        f"{last:.2f}",
-                    )
+        if "bc" in rows:
+            bc = {run["seed"]: run["test"]["mean_steps"] for run in rows["bc"]["runs"]}
+            faster = [run["test"]["mean_steps"] < bc[run["seed"]] for run in row["runs"] if run["seed"] in bc]
+            checks.append(
+                (
+                    f"hybrid AL-IRL: the returned policy is faster than that seed's BC start in ≥ "
+                    f"{100 * tg['hybrid_faster_than_bc_share']:.0f} % of seeds",
+                    bool(faster) and sum(faster) >= tg["hybrid_faster_than_bc_share"] * len(faster),
+                    f"{sum(faster)} of {len(faster)} seeds",
                 )
+            )
+        checks += _t_checks("hybrid", row)
+    if "al-irl-pure" in rows:
+        row = rows["al-irl-pure"]
+        bound = tg["pure_steps_ratio"] * demo_steps
+        checks.append(
+            (
+                f"pure AL-IRL: 100 % success in every seed, IQM steps ≤ {tg['pure_steps_ratio']:.2f} × the "
+                f"demonstrator's ({bound:.1f})",
+                _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= bound,
+                f"{_successes(row)}, {_iqm(row)}",
+            )
+        )
+        checks += _t_checks("pure", row)
+    floors = [
+        run["noise_floor"]["expert_vs_mc"] for run in rows.get("al-irl", {"runs": []})["runs"] if run.get("noise_floor")
+    ]
+    if floors:
+        median = sorted(floors)[len(floors) // 2]
+        checks.append((f"noise floor ≤ {tg['floor']:g} (median over seeds)", median <= tg["floor"], f"{median:.2f}"))
+    seeds = len(results["training_seeds"])
+    limit = 60 * tg["minutes_per_seed"] * seeds
     checks.append(
         (
-            f"reproduce within {tg['wall_seconds'] / 60:g} minutes",
-            results["wall_seconds"] <= tg["wall_seconds"],
-            f"{results['wall_seconds'] / 60:.1f} min on {results.get('workers', 1)} worker(s)",
+            f"reproduce within {tg['minutes_per_seed']:g} minutes per training seed ({limit / 60:g} min for {seeds})",
+            results["wall_seconds"] <= limit,
+            f"{results['wall_seconds'] / 60:.1f} min on {results.get('workers')} worker(s)",
         )
     )
     return checks
@@ -152,7 +236,47 @@ def _table(rows: list[tuple[str, dict[str, Any]]]) -> str:
     return "\n".join([TABLE_HEADER, *(format_row(label, s) for label, s in rows)])
 
 
-def _iterations(al: dict[str, Any]) -> list[str]:
+def _seed_table(results: dict[str, Any]) -> list[str]:
+    """Table III over seeds: exact rows as mean ± std over episodes; learned rows as IQM and mean over
+    seeds of each seed's mean over its test episodes, each with its 95 % CI."""
+    lines = [
+        "| setup | seeds | success | steps: IQM [95 % CI] | steps: mean [95 % CI] | reward per action: IQM [95 % CI] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in results["rows"]:
+        st = row["stats"]
+        if row["exact"]:
+            test = row["runs"][0]["test"]
+            lines.append(
+                f"| {row['label']} | exact | {100 * test['success_rate']:.0f} % | {test['mean_steps']:.1f} ± "
+                f"{test['std_steps']:.1f} (over episodes) | | {test['reward_per_action']:.3f} ± "
+                f"{test['std_reward_per_action']:.3f} |"
+            )
+            continue
+        lines.append(
+            f"| {row['label']} | {len(row['seeds'])} | {format_interval(st['success_rate']['iqm'], 0, percent=True)} "
+            f"| {format_interval(st['mean_steps']['iqm'])} | {format_interval(st['mean_steps']['mean'])} "
+            f"| {format_interval(st['reward_per_action']['iqm'], 3)} |"
+        )
+    return lines
+
+
+def _per_seed_table(results: dict[str, Any]) -> list[str]:
+    """Each learned row's test steps and success per training seed."""
+    seeds = results["training_seeds"]
+    lines = ["| setup | " + " | ".join(f"seed {s}" for s in seeds) + " |", "|---|" + "---|" * len(seeds)]
+    for row in results["rows"]:
+        if row["exact"]:
+            continue
+        cells = {
+            run["seed"]: f"{run['test']['mean_steps']:.1f} ({100 * run['test']['success_rate']:.0f} %)"
+            for run in row["runs"]
+        }
+        lines.append(f"| {row['label']} | " + " | ".join(cells.get(s, "–") for s in seeds) + " |")
+    return lines
+
+
+def _iterations(training: dict[str, Any]) -> list[str]:
     """The per-iteration table of one AL-IRL run."""
 
     def saturation(h: dict[str, Any]) -> str:
@@ -166,32 +290,38 @@ def _iterations(al: dict[str, Any]) -> list[str]:
         "| actor saturated | w·μ(π_i) | w·μ_E |",
         "|---|---|---|---|---|---|---|---|",
         *(
-            f"| {i}{' (random π₀)' if i == 0 else ''}{' ← returned' if i == al['chosen'] else ''} | {t:.3f} "
+            f"| {i}{' (random π₀)' if i == 0 else ''}{' ← returned' if i == training['chosen'] else ''} | {t:.3f} "
             f"| {h['distance']:.3f} | {100 * h['success_rate']:.0f} % | {h['mean_steps']:.1f} | {saturation(h)} "
             f"| {rewards(h)} |"
-            for i, (t, h) in enumerate(zip(al["t"], al["history"]))
+            for i, (t, h) in enumerate(zip(training["t"], training["history"]))
         ),
     ]
 
 
-def _noise_floor(name: str, fl: dict[str, Any]) -> str:
-    """One variant's noise-floor line."""
-    return (
-        f"- Noise floor of the {name}'s μ estimators, measured on the demonstrator ({fl['demonstrator']}) itself: "
-        f"‖μ_E − μ(demonstrator)‖ = {fl['expert_vs_mc']:.2f} with μ(demonstrator) estimated exactly as AL-IRL "
-        f"estimates μ(π_i) ({fl['mc_episodes']} Monte-Carlo episodes, seeds {fl['seeds'][0][0]}..{fl['seeds'][0][1]}), "
-        f"and {fl['mc_vs_mc']:.2f} between two such estimates on disjoint seeds. A policy that behaves exactly "
-        f"like the demonstrator is that far from μ_E (dashed red line in Fig. 3)."
-    )
+def _al_irl_seeds(row: dict[str, Any]) -> list[str]:
+    """One line per training seed of an AL-IRL row: t, the returned iteration, its test figures, the floor."""
+    lines = [
+        "| seed | t per iteration | returned | Monte-Carlo steps of the returned | test steps | noise floor |",
+        "|---|---|---|---|---|---|",
+    ]
+    for run in row["runs"]:
+        tr = run["training"]
+        floor = f"{run['noise_floor']['expert_vs_mc']:.2f}" if run.get("noise_floor") else "–"
+        lines.append(
+            f"| {run['seed']} | {' → '.join(f'{t:.1f}' for t in tr['t'])} | {tr['chosen']} "
+            f"| {tr['history'][tr['chosen']]['mean_steps']:.1f} | {run['test']['mean_steps']:.1f} | {floor} |"
+        )
+    return lines
 
 
 def render_report(results: dict[str, Any]) -> str:
     """The Markdown report of a reproduce run."""
-    test, demos, al = results["test"], results["demonstrations"], results["al_irl"]
-    pure = results.get("al_irl_pure")
+    test, demos = results["test"], results["demonstrations"]
     env = results["env_config"]
     figures = results["figures"]
+    rows = _rows(results)
     seeds = f"{test['first_seed']}..{test['first_seed'] + test['episodes'] - 1}"
+    training_seeds = results["training_seeds"]
     lines = [
         "# shepherd-phys: reproduction of the paper's Table III",
         "",
@@ -203,93 +333,95 @@ def render_report(results: dict[str, Any]) -> str:
         f"{env['task']['success_radius']:g}, at most {env['task']['max_steps']} steps per episode.",
         f"Demonstrations: {demos['episodes']} episodes, {demos['samples']} (state, action) samples from "
         f"`{demos['policy']}` ({demos['source']}).",
-        f"Test: {test['episodes']} episodes per setup on seeds {seeds}, disjoint from the demonstrations' "
-        f"(from {demos['first_seed']}) and from AL-IRL's Monte-Carlo seeds "
-        f"({al['mc_seeds'][0]}..{al['mc_seeds'][1]}).",
+        f"Test: {test['episodes']} episodes per (setup, training seed) on seeds {seeds}, never used for training or "
+        f"selection (demonstrations from {demos['first_seed']}, AL-IRL's Monte-Carlo seeds from 20000). "
+        f"Training seeds: {training_seeds[0]}..{training_seeds[-1]} ({len(training_seeds)}).",
+        "",
+        EXACT_NOTE,
         "",
         "## Table III",
         "",
-        "Reward per action = total reward / steps of an episode; mean ± std (population std) over the "
-        "test episodes; failed episodes count with the steps they ran.",
-        "",
-        "**Paper** (human: its 20 demonstration episodes; DNN and AL-IRL: 50 test episodes):",
+        "**Paper** (human: its 20 demonstration episodes; DNN and AL-IRL: 50 test episodes; one training run):",
         "",
         _table([(row["label"], row) for row in PAPER_TABLE_III]),
         "",
-        f"**Ours** ({test['episodes']} test episodes each, same seeds for every setup):",
+        f"**Ours** over {len(training_seeds)} training seeds: each seed's score is its mean over the "
+        f"{test['episodes']} test episodes; IQM = interquartile mean over seeds; failed episodes count with the steps "
+        "they ran:",
         "",
-        _table([(s["label"], s) for s in results["setups"]]),
+        *_seed_table(results),
+        "",
+        "Per training seed (test steps, success):",
+        "",
+        *_per_seed_table(results),
         "",
     ]
+    if results["improvement"]:
+        lines += [
+            "Probability of improvement P(X faster than Y): the chance that a training run of X takes fewer test "
+            "steps than one of Y (Mann-Whitney, ties half; 95 % bootstrap CI; a deterministic row counts as one run):",
+            "",
+            *(f"- {pair}: {format_interval(p, 2)}" for pair, p in results["improvement"].items()),
+            "",
+        ]
     checks = bar_checks(results)
-    if checks:
-        lines += ["Targets:", ""]
-        lines += [f"- {'✅' if met else '❌'} {claim}: {measured}" for claim, met, measured in checks]
-        lines.append("")
     lines += [
-        "## Training",
+        "Targets:",
         "",
-        *(f"- {info['label']}: {info['summary']}" for info in results["bc"].values()),
-        f"- DDPG baseline (env reward): {results['ddpg']['summary']}",
-        f"- Hybrid AL-IRL: {al['summary']}",
-        *([f"- AL-IRL as published (pure): {pure['summary']}"] if pure else []),
-        *(
-            _noise_floor(name, fl)
-            for name, run in (("hybrid", al), ("pure variant", pure or {}))
-            if (fl := run.get("noise_floor"))
-        ),
+        *(f"- {'✅' if met else '❌'} {claim}: {measured}" for claim, met, measured in checks),
         "",
+    ]
+    lines += ["## Training (training seed 0)", ""]
+    for row in results["rows"]:
+        if not row["exact"]:
+            lines.append(f"- {row['label']}: {row['runs'][0]['training']['text']}")
+    lines.append("")
+    for key in ("al-irl", "al-irl-pure"):
+        if key in rows:
+            lines += [f"{rows[key]['label']}, every training seed:", "", *_al_irl_seeds(rows[key]), ""]
+            lines += [f"{rows[key]['label']}, training seed 0:", "", *_iterations(rows[key]["runs"][0]["training"]), ""]
+    lines += [
         "In the iteration tables, w·μ(π_i) and w·μ_E apply each iteration's reward w = θ/‖θ‖ (the RL "
         "step's objective) to its policy and to the demonstrations: a policy that fails the task yet "
         "earns more than the demonstrations has found states where the learned reward pays for "
-        "something other than herding.",
+        "something other than herding. The noise floor is ‖μ_E − μ(demonstrator)‖ with μ(demonstrator) "
+        "estimated exactly as AL-IRL estimates μ(π_i): a policy that behaves like the demonstrator is that far from μ_E.",
         "",
-        "Hybrid AL-IRL:",
-        "",
-        *_iterations(al),
-        "",
-        *(["AL-IRL as published (pure):", "", *_iterations(pure), ""] if pure else []),
         "## Figures",
         "",
-        f"Fig. 2, BC training loss: ![BC loss]({figures['bc_loss']})",
+        *(
+            f"{caption}: ![{caption}]({figures[name]})\n"
+            for name, caption in (
+                ("performance_profile", "Performance profiles over training seeds"),
+                ("bc_loss", "Fig. 2, BC training loss (training seed 0)"),
+                ("t_curve", "Fig. 3, t per AL-IRL iteration over seeds (hybrid)"),
+                ("t_curve_pure", "Fig. 3, t per AL-IRL iteration over seeds (pure)"),
+                ("reward_maps_al-irl", "The learned reward R(s) = w·φ(s) per iteration (hybrid, seed 0)"),
+                ("reward_maps_al-irl-pure", "The learned reward R(s) = w·φ(s) per iteration (pure, seed 0)"),
+                (
+                    "trajectories",
+                    f"Fig. 4, dog and GCM trajectories on test seed {test['first_seed']} (training seed 0)",
+                ),
+            )
+            if name in figures
+        ),
+        "## Videos (first test episode of each setup, training seed 0)",
         "",
-        f"Fig. 3, t per AL-IRL iteration (hybrid): ![t per iteration]({figures['t_curve']})",
+        *(f"- {row['label']}: [{row['video']}]({row['video']})" for row in results["rows"] if row.get("video")),
+        "",
+        "## Checkpoints (each loads with `shepherd-phys evaluate --policy KIND:DIR`)",
         "",
         *(
-            [f"Fig. 3, t per AL-IRL iteration (pure): ![t per iteration, pure]({figures['t_curve_pure']})", ""]
-            if "t_curve_pure" in figures
-            else []
+            f"- {row['label']}: " + ", ".join(f"`{row['kind']}:{run['checkpoint']}`" for run in row["runs"])
+            for row in results["rows"]
+            if not row["exact"]
         ),
-        *(
-            [f"The learned reward R(s) = w·φ(s) per iteration (hybrid): ![reward maps]({figures['reward_maps']})", ""]
-            if "reward_maps" in figures
-            else []
-        ),
-        *(
-            [
-                f"The learned reward R(s) = w·φ(s) per iteration (pure): ![reward maps, pure]({figures['reward_maps_pure']})",
-                "",
-            ]
-            if "reward_maps_pure" in figures
-            else []
-        ),
-        f"Fig. 4, dog and GCM trajectories on test seed {test['first_seed']}: "
-        f"![trajectories]({figures['trajectories']})",
         "",
-        "## Videos (first test episode of each setup)",
+        f"## Wall time: {results['wall_seconds']:.1f} s on {results.get('workers')} Ray worker(s)",
         "",
-        *(f"- {s['label']}: [{s['video']}]({s['video']})" for s in results["setups"] if s.get("video")),
-        "",
-        "## Checkpoints",
-        "",
-        *(f"- {name}: `{path}`" for name, path in results["checkpoints"].items()),
-        "",
-        f"## Wall time ({results.get('workers', 1)} worker processes; jobs overlap, so they add up to more than the total)",
-        "",
-        "| stage | seconds |",
+        "| task | seconds |",
         "|---|---|",
-        *(f"| {stage} | {sec:.1f} |" for stage, sec in results["stage_seconds"].items()),
-        f"| **total** | **{results['wall_seconds']:.1f}** |",
+        *(f"| {task} | {sec:.1f} |" for task, sec in results["task_seconds"].items()),
         "",
     ]
     return "\n".join(lines)

@@ -45,6 +45,10 @@ neither the reward nor ||mu_E - mu|| sees how fast the task is done; the goal fe
 discounted time spent at the goal a coordinate of mu. Its RL step returns the snapshot with the
 largest w . mu (``snapshot_every``, ``success_guard=False``): a DDPG run from a random actor
 reaches good policies and drifts away from them again, so the last actor is an arbitrary one.
+
+``ALIRL`` runs the algorithm as steps, one method each, in the order ``ALIRL.train`` calls them;
+``train_al_irl`` is the entry point. Progress goes to an ``agents.logger.Logger``: a line per
+iteration and the ``al_irl/...`` scalars at step i (0 for pi_0); nothing is printed.
 """
 
 from __future__ import annotations
@@ -61,14 +65,22 @@ from typing import Any
 import numpy as np
 import torch
 
-from agents.bc import BCConfig
+from agents.bc import BCConfig, train_bc
+from agents.checkpoint import has_checkpoint, load_checkpoint, save_checkpoint
 from agents.data.demonstrations import Demonstrations
 from agents.irl.feature_expectations import feature_expectations, policy_feature_expectations
 from agents.irl.features import RBFFeatureMap
 from agents.irl.projection import projection_init, projection_step
+from agents.irl.selection import SnapshotSelection, chosen_iteration
+from agents.logger import Logger, NullLogger
 from agents.rl.ddpg import DDPG, DDPGConfig
+from agents.rl.networks import Actor, ActorPolicy
 from agents.rl.rewards import LinearFeatureReward, RewardFunction
+from agents.seeding import check_training_seed
+from shepherd_phys.fileio import write_json_atomic
 from shepherd_phys.layout import ObservationLayout
+from shepherd_phys.policies import RandomPolicy
+from shepherd_phys.rollout import summarise
 
 
 def _default_ddpg() -> DDPGConfig:
@@ -221,6 +233,24 @@ class ALIRLConfig:
         bc["hidden"] = tuple(bc["hidden"])
         return cls(**d, ddpg=ddpg, bc=BCConfig(**bc))
 
+    def with_seed(self, s: int) -> ALIRLConfig:
+        """This config for training seed ``s``: every seed it draws moved by ``s`` (``s = 0``: an equal config).
+
+        K-means ``seed`` + s, BC ``bc.seed`` + s, DDPG ``ddpg.seed`` + s (its episode seeds move with
+        it) and the Monte-Carlo episodes ``mc_seed`` + 1000 s, so that the training seeds' Monte-Carlo
+        sets do not overlap (``mc_episodes`` <= 1000). With the default ``mc_seed`` (20_000) and s in
+        0..1000 they stay clear of the test seeds 5000..5049 and the demonstration seeds 0..19.
+        ``s`` must be a training seed (``agents.seeding.check_training_seed``): else ``ValueError``.
+        """
+        s = check_training_seed(s)
+        return dataclasses.replace(
+            self,
+            seed=self.seed + s,
+            mc_seed=self.mc_seed + 1_000 * s,
+            bc=self.bc.with_seed(s),
+            ddpg=self.ddpg.with_seed(s),
+        )
+
 
 class AbsorbingGoalReward:
     """``base`` reward plus the discounted value of the absorbing goal on a transition into the goal.
@@ -281,9 +311,7 @@ class ALIRLResult:
     stop_reason: str
     """Why the loop ended: t <= epsilon, the iteration limit, or no progress (see ``_stop_reason``)."""
 
-    def policy(self):
-        from agents.rl.networks import ActorPolicy
-
+    def policy(self) -> ActorPolicy:
         return ActorPolicy(self.actor, name="al-irl")
 
 
@@ -310,11 +338,7 @@ class _State:
     @property
     def chosen(self) -> int:
         """The iteration returned (``ALIRLConfig.selection_margin``); 0 before any."""
-        d = self.distances[1:]
-        if not d:
-            return 0
-        near = [i for i in range(1, len(self.stats)) if self.distances[i] <= min(d) + self.margin]
-        return min(near, key=lambda i: (-self.stats[i]["success_rate"], self.stats[i]["mean_steps"], self.distances[i]))
+        return chosen_iteration(self.stats, self.margin)
 
     @property
     def best_actor(self) -> dict | None:
@@ -364,79 +388,7 @@ def feature_reward(fmap: RBFFeatureMap, w: np.ndarray, cfg: ALIRLConfig, env_con
 
 
 def _mc_stats(mu: np.ndarray, mu_expert: np.ndarray, episodes: list) -> dict[str, Any]:
-    from shepherd_phys.rollout import summarise
-
     return {"distance": float(np.linalg.norm(mu_expert - mu)), **summarise(episodes)}
-
-
-def _save(
-    out_dir: Path,
-    cfg: ALIRLConfig,
-    env_config: Any,
-    fmap: RBFFeatureMap,
-    mu_expert: np.ndarray,
-    state: _State,
-    network: dict,
-) -> None:
-    from agents.checkpoint import save_checkpoint
-
-    meta = {
-        "env_config": env_config.to_dict(),
-        "network": network,
-        "config": cfg.to_dict(),
-        "selection": f"the most successful, then fastest, iteration within {state.margin:g} of the closest mu to mu_E",
-        "chosen_index": state.chosen,
-        "t_history": state.t,
-        "history": state.stats,
-        "wall_time": state.wall_time,
-    }
-    tensors = {"actor": state.best_actor} if state.best_actor is not None else {}
-    tensors.update({f"actor_{i}": sd for i, sd in enumerate(state.actors) if sd is not None})
-    for name, sd in (state.agent_state or {}).items():
-        tensors[f"last_{name}"] = sd
-    arrays = {
-        "features": fmap.to_arrays(),
-        "irl": {
-            "mu_expert": mu_expert,
-            "mus": np.stack(state.mus),
-            "thetas": np.stack(state.thetas),
-            "t_history": np.array(state.t),
-            "mu_bar": state.mu_bar,
-        },
-    }
-    save_checkpoint(out_dir, "al-irl", meta, tensors, arrays)
-
-
-def _load_state(out_dir: Path, cfg: ALIRLConfig) -> tuple[_State, RBFFeatureMap] | None:
-    from agents.checkpoint import has_checkpoint, load_checkpoint
-
-    if not has_checkpoint(out_dir):
-        return None
-    ckpt = load_checkpoint(out_dir, expected_kind="al-irl")
-    try:  # a field added since the run was saved takes its default, which keeps the old behaviour
-        saved = json.loads(json.dumps(ALIRLConfig.from_dict(ckpt.meta.get("config") or {}).to_dict()))
-    except (TypeError, ValueError, KeyError) as exc:
-        raise ValueError(
-            f"{out_dir}: holds an AL-IRL run with an unreadable config ({exc}); use another --out"
-        ) from exc
-    wanted = json.loads(json.dumps(cfg.to_dict()))
-    saved.pop("max_iterations"), wanted.pop("max_iterations")  # a run may be extended
-    if saved != wanted:
-        raise ValueError(f"{out_dir}: holds an AL-IRL run with a different config; use another --out")
-    irl = ckpt.arrays["irl"]
-    agent_state = {k[len("last_") :]: v for k, v in ckpt.tensors.items() if k.startswith("last_")} or None
-    state = _State(
-        mus=list(irl["mus"]),
-        thetas=list(irl["thetas"]),
-        t=[float(v) for v in irl["t_history"]],
-        mu_bar=irl["mu_bar"],
-        stats=list(ckpt.meta["history"]),
-        margin=cfg.selection_margin,
-        actors=[None] + [ckpt.tensors.get(f"actor_{i}") for i in range(1, len(ckpt.meta["history"]))],
-        agent_state=agent_state,
-        wall_time=float(ckpt.meta["wall_time"]),
-    )
-    return state, RBFFeatureMap.from_arrays(ckpt.arrays["features"])
 
 
 def new_agent(env_config: Any, cfg: ALIRLConfig, iteration: int, actor_init: dict | None) -> DDPG:
@@ -471,13 +423,12 @@ def _learn(
     agent: DDPG, cfg: ALIRLConfig, w: np.ndarray, estimate: Callable, progress: bool
 ) -> tuple[dict, np.ndarray, dict[str, Any]]:
     """One RL step: ``cfg.ddpg_steps`` steps, the first ``critic_warmup_steps`` with the actor's learning
-    rate at 0; returns ``(actor_state, mu, stats)`` of the snapshot with the largest ``w . mu``
-    among those that succeed at least as often as the first (without ``success_guard``: among all;
-    see ``ALIRLConfig.snapshot_every``).
+    rate at 0; returns ``(actor_state, mu, stats)`` of the snapshot ``agents.irl.selection.SnapshotSelection``
+    keeps (see ``ALIRLConfig.snapshot_every``), its Monte-Carlo mu and statistics from ``estimate``.
 
-    Snapshots are taken after the warm-up (the starting actor, so an iteration never ends worse on
-    its own objective than where it began) and every ``snapshot_every`` steps after it. The agent's
-    actor (and its target) are left at the chosen snapshot.
+    Snapshots are taken after the warm-up (the starting actor) and every ``snapshot_every`` steps
+    after it; with ``snapshot_every = 0`` only the last actor. The agent's actor (and its target)
+    are left at the kept snapshot.
     """
     warmup = min(cfg.critic_warmup_steps, cfg.ddpg_steps)
     if warmup:
@@ -486,29 +437,23 @@ def _learn(
         agent.actor_opt.lr = cfg.ddpg.actor_lr
     remaining = cfg.ddpg_steps - warmup
     every = cfg.snapshot_every if cfg.snapshot_every > 0 else max(remaining, 1)
-    best: tuple[float, dict, np.ndarray, dict[str, Any]] | None = None
-    start_success = 0.0
+    selection = SnapshotSelection(w, cfg.success_guard)
+    kept: tuple[dict, np.ndarray, dict[str, Any]] | None = None
     while True:
         if cfg.snapshot_every > 0 or remaining == 0:
             policy = agent.policy("al-irl")
             mu, stats = estimate(policy)
-            value = float(w @ mu)
-            if best is None:
-                start_success = stats["success_rate"]
-            last_stats = stats
-            guard_ok = not cfg.success_guard or stats["success_rate"] >= start_success
-            if best is None or (value > best[0] and guard_ok):
-                best = (value, {k: v.clone() for k, v in policy.actor.state_dict().items()}, mu, stats)
+            if selection.offer(mu, stats):
+                kept = ({k: v.clone() for k, v in policy.actor.state_dict().items()}, mu, stats)
         if remaining == 0:
             break
         n = min(every, remaining)
         agent.learn(n, progress=progress)
         remaining -= n
-    _, actor_state, mu, stats = best
-    if stats is not last_stats:  # an earlier snapshot won: continue from it
+    if not selection.last_kept:  # an earlier snapshot won: continue from it
         for name in ("actor", "actor_target"):
-            getattr(agent, name).module.load_state_dict(actor_state)
-    return actor_state, mu, stats
+            getattr(agent, name).module.load_state_dict(kept[0])
+    return kept
 
 
 def _stop_reason(
@@ -529,6 +474,308 @@ def _stop_reason(
     return None
 
 
+def _load_state(out_dir: Path, cfg: ALIRLConfig) -> tuple[_State, RBFFeatureMap] | None:
+    """The loop state and features of the AL-IRL checkpoint in ``out_dir`` (None if there is none);
+    ``ValueError`` if it was saved under another config (``max_iterations`` aside: a run may be extended)."""
+    if not has_checkpoint(out_dir):
+        return None
+    ckpt = load_checkpoint(out_dir, expected_kind="al-irl")
+    try:  # a field added since the run was saved takes its default, which keeps the old behaviour
+        saved = json.loads(json.dumps(ALIRLConfig.from_dict(ckpt.meta.get("config") or {}).to_dict()))
+    except (TypeError, ValueError, KeyError) as exc:
+        raise ValueError(
+            f"{out_dir}: holds an AL-IRL run with an unreadable config ({exc}); use another --out"
+        ) from exc
+    wanted = json.loads(json.dumps(cfg.to_dict()))
+    saved.pop("max_iterations"), wanted.pop("max_iterations")
+    if saved != wanted:
+        raise ValueError(f"{out_dir}: holds an AL-IRL run with a different config; use another --out")
+    irl = ckpt.arrays["irl"]
+    agent_state = {k[len("last_") :]: v for k, v in ckpt.tensors.items() if k.startswith("last_")} or None
+    state = _State(
+        mus=list(irl["mus"]),
+        thetas=list(irl["thetas"]),
+        t=[float(v) for v in irl["t_history"]],
+        mu_bar=irl["mu_bar"],
+        stats=list(ckpt.meta["history"]),
+        margin=cfg.selection_margin,
+        actors=[None] + [ckpt.tensors.get(f"actor_{i}") for i in range(1, len(ckpt.meta["history"]))],
+        agent_state=agent_state,
+        wall_time=float(ckpt.meta["wall_time"]),
+    )
+    return state, RBFFeatureMap.from_arrays(ckpt.arrays["features"])
+
+
+_SCALARS = {  # al_irl/<tag> <- an iteration's statistic, logged where present
+    "distance": "distance",
+    "mc_success": "success_rate",
+    "mc_steps": "mean_steps",
+    "mc_reward_per_action": "reward_per_action",
+    "w_mu_policy": "reward_policy",
+    "w_mu_demonstrator": "reward_demonstrator",
+    "actor_saturation": "actor_saturation",
+    "ddpg_seconds": "ddpg_seconds",
+}
+
+
+def _iteration_line(i: int, t: float, s: dict[str, Any]) -> str:
+    """Iteration i's summary for a person (``s``: its statistics)."""
+    return (
+        f"al-irl iteration {i}: t = {t:.3f}, ||mu_E - mu|| = {s['distance']:.3f}, "
+        f"MC success {s['success_rate']:.0%}, steps {s['mean_steps']:.1f}, "
+        f"reward/action {s['reward_per_action']:.3f}"
+        + (f", actor saturated {s['actor_saturation']:.0%}" if "actor_saturation" in s else "")
+        + (
+            f"; w.mu: pi_i {s['reward_policy']:.2f}, demonstrator {s['reward_demonstrator']:.2f}"
+            if "reward_policy" in s
+            else ""
+        )
+    )
+
+
+class ALIRL:
+    """Algorithm 1 on ``demos``, one method per step; ``train`` calls them in the algorithm's order.
+
+    ``fit_features`` (K-means + RBF) -> ``expert_feature_expectations`` (mu_E) -> ``start_actor``
+    (BC) -> ``initial_policy`` (pi_0, its Monte-Carlo mu, the projection's start); then, until
+    ``stop_reason``, ``iteration``: ``rl_step`` (DDPG on w . phi; it returns pi_i with its
+    Monte-Carlo mu, which its snapshot selection needs anyway), ``project``; finally ``result``,
+    the policy ``ALIRLConfig.selection_margin`` picks. Each new policy is ``report``-ed: logged,
+    checkpointed into ``out_dir`` (``save``), written to ``log_path``. A checkpoint of the same
+    config in ``out_dir`` replaces the features and pi_0 .. pi_n (``resume``).
+    """
+
+    def __init__(
+        self,
+        demos: Demonstrations,
+        cfg: ALIRLConfig | None = None,
+        out_dir: str | Path | None = None,
+        progress: bool = True,
+        bc_actor: dict | None = None,
+        log_path: str | Path | None = None,
+        logger: Logger | None = None,
+    ) -> None:
+        self.demos = demos
+        self.cfg = ALIRLConfig() if cfg is None else cfg
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.progress = progress
+        self.bc_actor = bc_actor  # a BC actor state_dict to start from (else one is trained when cfg.bc_init)
+        self.log_path = log_path
+        self.logger: Logger = NullLogger() if logger is None else logger
+        self.env_config = demos.env_config()
+        self.network = Actor(*demos.sizes, self.cfg.ddpg.hidden, self.cfg.ddpg.obs_scale).network_spec()
+        self.demo_states = torch.as_tensor(
+            demos.state_action_pairs()[0].reshape(-1, demos.sizes[0]), dtype=torch.float32
+        )
+        self.feature_map: RBFFeatureMap | None = None
+        self.mu_expert: np.ndarray | None = None
+        self.actor_init: dict | None = None  # every new DDPG agent's actor (start_actor); None: a random one
+        self.state: _State | None = None
+        self.agent: DDPG | None = None
+        self._started = time.perf_counter()
+        self._earlier_seconds = 0.0  # spent by the interrupted run being resumed
+
+    def train(self) -> ALIRLResult:
+        """Run Algorithm 1 (resuming a checkpoint of this config in ``out_dir``) and return its policy."""
+        resumed = self.resume()
+        if not resumed:
+            self.fit_features()
+        self.expert_feature_expectations()
+        self.start_actor()
+        if not resumed:
+            self.initial_policy()
+        while (stop := self.stop_reason()) is None:
+            self.iteration()
+        return self.result(stop)
+
+    # -- the steps of Algorithm 1, in order ---------------------------------------------------------
+    def fit_features(self) -> RBFFeatureMap:
+        """phi: K-means on the demonstrated states and an RBF per centre (``fit_feature_map``)."""
+        self.feature_map = fit_feature_map(self.demos, self.cfg)
+        return self.feature_map
+
+    def expert_feature_expectations(self) -> np.ndarray:
+        """mu_E by Eq. 22 on the demonstrations (with the absorbing goal's tail)."""
+        cfg = self.cfg
+        self.mu_expert = feature_expectations(
+            self.feature_map, self.demos.episodes(), cfg.gamma, cfg.absorbing_goal, cfg.goal_feature
+        )
+        return self.mu_expert
+
+    def start_actor(self) -> dict | None:
+        """The actor the RL steps start from: with ``cfg.bc_init`` behavioural cloning on the
+        demonstrations (``bc_actor`` if given), else None (a random actor)."""
+        if self.cfg.bc_init and self.bc_actor is None:
+            self.bc_actor = train_bc(self.demos, self.cfg.bc, progress=self.progress).actor.state_dict()
+        self.actor_init = self.bc_actor if self.cfg.bc_init else None
+        return self.actor_init
+
+    def initial_policy(self) -> None:
+        """Steps 1 and 5-6: pi_0 = uniformly random actions, mu_0 by Monte Carlo, mu_bar = mu_0, theta, t."""
+        mu0, stats0 = self.estimate(RandomPolicy())
+        mu_bar, theta, t = projection_init(self.mu_expert, mu0)
+        self.state = _State(
+            mus=[mu0], thetas=[theta], t=[t], mu_bar=mu_bar, stats=[stats0], margin=self.cfg.selection_margin
+        )
+        self.report()
+
+    def iteration(self) -> None:
+        """One pass of the loop: pi_i from the RL step on the current theta, then the projection."""
+        agent = self.agent_for(len(self.state.stats))
+        actor_state, mu, stats = self.rl_step(agent, self.reward_weights())
+        self.project(mu, stats, actor_state)
+        self.state.agent_state = _agent_state(agent)
+        self.state.wall_time = self.wall_time()
+        self.report()
+
+    def reward_weights(self) -> np.ndarray:
+        """w of the RL step's reward w . phi: theta, scaled to unit norm with ``cfg.normalise_theta``."""
+        theta = self.state.thetas[-1]
+        return theta / np.linalg.norm(theta) if self.cfg.normalise_theta else theta
+
+    def agent_for(self, i: int) -> DDPG:
+        """Iteration i's DDPG agent: a new one (from ``actor_init``, or the checkpoint's agent when a warm
+        start resumes; the demonstrations in its replay with ``cfg.demo_replay``), or with a warm start
+        the previous one, its actor reset to the chosen policy if the last run was not chosen."""
+        cfg, state = self.cfg, self.state
+        if self.agent is None or not cfg.warm_start:
+            resume = cfg.warm_start and state.agent_state is not None
+            self.agent = new_agent(self.env_config, cfg, i, state.agent_state["actor"] if resume else self.actor_init)
+            if resume:
+                for name, sd in state.agent_state.items():
+                    getattr(self.agent, name).module.load_state_dict(sd)
+            if cfg.demo_replay:
+                add_demonstrations(self.agent, self.demos)
+        elif cfg.restart_from_best and state.chosen != i - 1:
+            for name in ("actor", "actor_target"):  # the last DDPG run drifted away: resume from the best
+                getattr(self.agent, name).module.load_state_dict(state.best_actor)
+        return self.agent
+
+    def rl_step(self, agent: DDPG, w: np.ndarray) -> tuple[dict, np.ndarray, dict[str, Any]]:
+        """DDPG on R = w . phi (``_learn``: warm-up, snapshots): pi_i's actor, its Monte-Carlo mu and
+        statistics, plus its DDPG seconds, actor saturation on the demonstrated states and w . mu
+        for pi_i and for the demonstrations (the RL step's objective)."""
+        agent.reward_fn = feature_reward(self.feature_map, w, self.cfg, self.env_config)
+        t0 = time.perf_counter()
+        actor_state, mu, stats = _learn(agent, self.cfg, w, self.estimate, self.progress)
+        stats["ddpg_seconds"] = time.perf_counter() - t0
+        stats["actor_saturation"] = agent.actor.module.saturation(self.demo_states)  # the chosen snapshot's
+        stats["reward_policy"] = float(w @ mu)
+        stats["reward_demonstrator"] = float(w @ self.mu_expert)
+        return actor_state, mu, stats
+
+    def estimate(self, policy: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """mu(policy) by Monte Carlo (``monte_carlo_mu``) and its episodes' statistics with ``distance`` ||mu_E - mu||."""
+        mu, episodes = monte_carlo_mu(self.env_config, policy, self.feature_map, self.cfg, self.progress)
+        return mu, _mc_stats(mu, self.mu_expert, episodes)
+
+    def project(self, mu: np.ndarray, stats: dict[str, Any], actor_state: dict) -> None:
+        """Steps 13-17: project mu_E onto the line from mu_bar through mu(pi_i); record pi_i."""
+        state = self.state
+        state.mu_bar, theta, t = projection_step(self.mu_expert, state.mu_bar, mu)
+        state.mus.append(mu)
+        state.thetas.append(theta)
+        state.t.append(t)
+        state.stats.append(stats)
+        state.actors.append(actor_state)
+
+    def stop_reason(self) -> str | None:
+        """Why the loop ends now (``_stop_reason``), or None to go on."""
+        cfg, state = self.cfg, self.state
+        return _stop_reason(state.t, cfg.epsilon, len(state.stats) - 1, cfg.max_iterations, cfg.stop_when_stalled)
+
+    def result(self, stop: str) -> ALIRLResult:
+        """The policy ``ALIRLConfig.selection_margin`` picks, with the run's history."""
+        state = self.state
+        if state.best_actor is None:
+            raise RuntimeError("AL-IRL stopped before training any policy (t <= epsilon already for pi_0?)")
+        actor = Actor(*self.demos.sizes, self.cfg.ddpg.hidden, self.cfg.ddpg.obs_scale)
+        actor.load_state_dict(state.best_actor)
+        actor.eval()
+        wall = self.wall_time()
+        self.logger.info(
+            f"al-irl: chose iteration {state.chosen} (margin {state.margin:g} from the closest mu; distance "
+            f"{state.distances[state.chosen]:.3f}); t = {[round(v, 3) for v in state.t]}; stopped: {stop}; "
+            f"{wall:.0f}s"
+        )
+        return ALIRLResult(
+            t=state.t,
+            thetas=np.stack(state.thetas),
+            mus=np.stack(state.mus),
+            mu_expert=self.mu_expert,
+            distances=state.distances,
+            stats=state.stats,
+            chosen=state.chosen,
+            feature_map=self.feature_map,
+            actor=actor,
+            wall_time=wall,
+            stop_reason=stop,
+        )
+
+    # -- bookkeeping --------------------------------------------------------------------------------
+    def report(self) -> None:
+        """The latest policy's line and scalars (step = its iteration) to the logger; checkpoint; JSON log."""
+        state = self.state
+        i, t, s = len(state.stats) - 1, state.t[-1], state.stats[-1]
+        self.logger.info(_iteration_line(i, t, s))
+        self.logger.scalar("al_irl/t", t, i)
+        for tag, key in _SCALARS.items():
+            if key in s:
+                self.logger.scalar(f"al_irl/{tag}", s[key], i)
+        if self.out_dir is not None:
+            self.save()
+        if self.log_path is not None:
+            write_json_atomic(
+                self.log_path,
+                {"t": state.t, "history": state.stats, "chosen_index": state.chosen, "selection_margin": state.margin},
+            )
+
+    def save(self) -> None:
+        """Checkpoint (kind "al-irl") into ``out_dir``: features, mu_E, every policy, the loop state."""
+        state = self.state
+        meta = {
+            "env_config": self.env_config.to_dict(),
+            "network": self.network,
+            "config": self.cfg.to_dict(),
+            "selection": f"the most successful, then fastest, iteration within {state.margin:g} of the closest mu to mu_E",
+            "chosen_index": state.chosen,
+            "t_history": state.t,
+            "history": state.stats,
+            "wall_time": state.wall_time,
+        }
+        tensors = {"actor": state.best_actor} if state.best_actor is not None else {}
+        tensors.update({f"actor_{i}": sd for i, sd in enumerate(state.actors) if sd is not None})
+        for name, sd in (state.agent_state or {}).items():
+            tensors[f"last_{name}"] = sd
+        arrays = {
+            "features": self.feature_map.to_arrays(),
+            "irl": {
+                "mu_expert": self.mu_expert,
+                "mus": np.stack(state.mus),
+                "thetas": np.stack(state.thetas),
+                "t_history": np.array(state.t),
+                "mu_bar": state.mu_bar,
+            },
+        }
+        save_checkpoint(self.out_dir, "al-irl", meta, tensors, arrays)
+
+    def resume(self) -> bool:
+        """Take the features and pi_0 .. pi_n from the checkpoint of this config in ``out_dir``; False if none.
+
+        The DDPG replay memory is not saved, so a resumed warm start refills it.
+        """
+        loaded = _load_state(self.out_dir, self.cfg) if self.out_dir is not None else None
+        if loaded is None:
+            return False
+        self.state, self.feature_map = loaded
+        self._earlier_seconds = self.state.wall_time
+        return True
+
+    def wall_time(self) -> float:
+        """Seconds of training so far, the interrupted run's included when resumed."""
+        return self._earlier_seconds + time.perf_counter() - self._started
+
+
 def train_al_irl(
     demos: Demonstrations,
     cfg: ALIRLConfig | None = None,
@@ -536,134 +783,17 @@ def train_al_irl(
     progress: bool = True,
     bc_actor: dict | None = None,
     log_path: str | Path | None = None,
+    logger: Logger | None = None,
 ) -> ALIRLResult:
-    """Run Algorithm 1 on ``demos``; checkpoint (kind "al-irl") into ``out_dir`` after every iteration.
+    """Run Algorithm 1 on ``demos`` (``ALIRL``); checkpoint (kind "al-irl") into ``out_dir`` after every iteration.
 
-    An existing checkpoint in ``out_dir`` with the same config is resumed (the DDPG replay
-    memory is not saved, so a resumed warm start refills it). ``bc_actor``: a BC actor
-    state_dict to start from (else one is trained when ``cfg.bc_init``). ``log_path``: also
-    write the per-iteration log there as JSON. Returns the policy ``ALIRLConfig.selection_margin`` picks.
-    ``cfg`` defaults to ``ALIRLConfig()``.
+    An existing checkpoint in ``out_dir`` with the same config is resumed. ``bc_actor``: a BC actor
+    state_dict to start from (else one is trained when ``cfg.bc_init``). ``log_path``: also write the
+    per-iteration log there as JSON. ``logger``: where the lines and ``al_irl/...`` scalars go
+    (``NullLogger`` by default). ``progress``: progress bars. ``cfg`` defaults to ``ALIRLConfig()``.
+    Returns the policy ``ALIRLConfig.selection_margin`` picks.
     """
-    from agents.bc import train_bc
-    from agents.rl.networks import Actor
-    from shepherd_phys.policies import RandomPolicy
-
-    cfg = ALIRLConfig() if cfg is None else cfg
-    t_start = time.perf_counter()
-    env_config = demos.env_config()
-    out_dir = Path(out_dir) if out_dir is not None else None
-    loaded = _load_state(out_dir, cfg) if out_dir is not None else None
-    if loaded is None:
-        fmap = fit_feature_map(demos, cfg)
-    else:
-        fmap = loaded[1]
-    mu_expert = feature_expectations(fmap, demos.episodes(), cfg.gamma, cfg.absorbing_goal, cfg.goal_feature)
-
-    def estimate(policy) -> tuple[np.ndarray, dict[str, Any]]:
-        mu, episodes = monte_carlo_mu(env_config, policy, fmap, cfg, progress)
-        return mu, _mc_stats(mu, mu_expert, episodes)
-
-    def report(state: _State) -> None:
-        i = len(state.stats) - 1
-        s = state.stats[-1]
-        print(
-            f"al-irl iteration {i}: t = {state.t[-1]:.3f}, ||mu_E - mu|| = {s['distance']:.3f}, "
-            f"MC success {s['success_rate']:.0%}, steps {s['mean_steps']:.1f}, "
-            f"reward/action {s['reward_per_action']:.3f}"
-            + (f", actor saturated {s['actor_saturation']:.0%}" if "actor_saturation" in s else "")
-            + (
-                f"; w.mu: pi_i {s['reward_policy']:.2f}, demonstrator {s['reward_demonstrator']:.2f}"
-                if "reward_policy" in s
-                else ""
-            ),
-            flush=True,
-        )
-        if out_dir is not None:
-            _save(out_dir, cfg, env_config, fmap, mu_expert, state, network)
-        if log_path is not None:
-            from shepherd_phys.fileio import write_json_atomic
-
-            write_json_atomic(
-                log_path,
-                {"t": state.t, "history": state.stats, "chosen_index": state.chosen, "selection_margin": state.margin},
-            )
-
-    network = Actor(*demos.sizes, cfg.ddpg.hidden, cfg.ddpg.obs_scale).network_spec()
-    demo_states = torch.as_tensor(demos.state_action_pairs()[0].reshape(-1, demos.sizes[0]), dtype=torch.float32)
-    if loaded is None:
-        mu0, stats0 = estimate(RandomPolicy())  # Algorithm 1, step 1
-        mu_bar, theta, t = projection_init(mu_expert, mu0)
-        state = _State(mus=[mu0], thetas=[theta], t=[t], mu_bar=mu_bar, stats=[stats0], margin=cfg.selection_margin)
-        report(state)
-    else:
-        state = loaded[0]
-
-    if cfg.bc_init and bc_actor is None:
-        bc_actor = train_bc(demos, cfg.bc, progress=progress).actor.state_dict()
-    init = bc_actor if cfg.bc_init else None
-    agent: DDPG | None = None
-    base_time = state.wall_time  # seconds spent by an interrupted run being resumed (0 for a new one)
-    while (
-        stop := _stop_reason(state.t, cfg.epsilon, len(state.stats) - 1, cfg.max_iterations, cfg.stop_when_stalled)
-    ) is None:
-        i = len(state.stats)
-        if agent is None or not cfg.warm_start:
-            resume = cfg.warm_start and state.agent_state is not None
-            agent = new_agent(env_config, cfg, i, state.agent_state["actor"] if resume else init)
-            if resume:
-                for name, sd in state.agent_state.items():
-                    getattr(agent, name).module.load_state_dict(sd)
-            if cfg.demo_replay:
-                add_demonstrations(agent, demos)
-        elif cfg.restart_from_best and state.chosen != i - 1:
-            for name in ("actor", "actor_target"):  # the last DDPG run drifted away: resume from the best
-                getattr(agent, name).module.load_state_dict(state.best_actor)
-        theta = state.thetas[-1]
-        w = theta / np.linalg.norm(theta) if cfg.normalise_theta else theta
-        agent.reward_fn = feature_reward(fmap, w, cfg, env_config)
-        t0 = time.perf_counter()
-        actor_state, mu, stats = _learn(agent, cfg, w, estimate, progress)
-        stats["ddpg_seconds"] = time.perf_counter() - t0
-        stats["actor_saturation"] = agent.actor.module.saturation(demo_states)  # the chosen snapshot's
-        stats["reward_policy"] = float(w @ mu)  # the RL step's objective, for pi_i and for the demonstrations
-        stats["reward_demonstrator"] = float(w @ mu_expert)
-        mu_bar, theta, t = projection_step(mu_expert, state.mu_bar, mu)
-        state.mus.append(mu)
-        state.thetas.append(theta)
-        state.t.append(t)
-        state.mu_bar = mu_bar
-        state.stats.append(stats)
-        state.actors.append(actor_state)
-        state.agent_state = _agent_state(agent)
-        state.wall_time = base_time + time.perf_counter() - t_start
-        report(state)
-
-    if state.best_actor is None:
-        raise RuntimeError("AL-IRL stopped before training any policy (t <= epsilon already for pi_0?)")
-    actor = Actor(*demos.sizes, cfg.ddpg.hidden, cfg.ddpg.obs_scale)
-    actor.load_state_dict(state.best_actor)
-    actor.eval()
-    wall = base_time + time.perf_counter() - t_start
-    print(
-        f"al-irl: chose iteration {state.chosen} (margin {state.margin:g} from the closest mu; distance "
-        f"{state.distances[state.chosen]:.3f}); t = {[round(v, 3) for v in state.t]}; stopped: {stop}; "
-        f"{wall:.0f}s",
-        flush=True,
-    )
-    return ALIRLResult(
-        t=state.t,
-        thetas=np.stack(state.thetas),
-        mus=np.stack(state.mus),
-        mu_expert=mu_expert,
-        distances=state.distances,
-        stats=state.stats,
-        chosen=state.chosen,
-        feature_map=fmap,
-        actor=actor,
-        wall_time=wall,
-        stop_reason=stop,
-    )
+    return ALIRL(demos, cfg, out_dir, progress, bc_actor, log_path, logger).train()
 
 
 def noise_floor(

@@ -17,13 +17,13 @@ over steps of ``info["contacts"]``, i.e. pair-steps of touching).
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import io
+import tempfile
 import time
 import traceback
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from shepherd_phys.config import ShepherdConfig, make_config
@@ -34,7 +34,7 @@ REQUIRED = object()
 """Default of a job setting the spec must give."""
 CONTACT_COLUMNS = tuple(f"contacts_{kind}" for kind in CONTACT_KINDS.values())
 AL_IRL_FIXED = frozenset({"bc", "ddpg", "seed"})
-"""ALIRLConfig fields a sweep does not set directly (the sweep seed moves all seeds, as ``--seed`` does)."""
+"""ALIRLConfig fields a sweep does not set directly (the sweep seed moves all seeds: ``with_seed``)."""
 
 
 @dataclass(frozen=True)
@@ -164,11 +164,10 @@ def _al_irl_config(cell: CellFields, seed: int) -> Any:
     try:
         return dataclasses.replace(
             base,
-            seed=seed,
-            bc=dataclasses.replace(base.bc, seed=base.bc.seed + seed, **nested["bc"]),
-            ddpg=dataclasses.replace(base.ddpg, seed=base.ddpg.seed + seed, **nested["ddpg"]),
+            bc=dataclasses.replace(base.bc, **nested["bc"]),
+            ddpg=dataclasses.replace(base.ddpg, **nested["ddpg"]),
             **top,
-        )
+        ).with_seed(seed)
     except TypeError as exc:  # a value of the wrong type for its field
         raise ValueError(f"bad AL-IRL setting: {exc}") from exc
 
@@ -189,7 +188,7 @@ def _run_al_irl(cell: CellFields, seed: int) -> dict[str, Any]:
 
     from agents.data.demonstrations import Demonstrations, record_demonstrations
     from agents.evaluation.metrics import evaluate
-    from agents.irl.al_irl import train_al_irl
+    from agents.registry import algorithm
 
     torch.set_num_threads(1)  # one core per cell: the sweep's parallelism is across cells
     p = cell.params
@@ -199,16 +198,19 @@ def _run_al_irl(cell: CellFields, seed: int) -> dict[str, Any]:
         demos = record_demonstrations(
             _env_config(cell.env), n_episodes=p["demo_episodes"], seed=p["demo_seed"], progress=False
         )
-    with contextlib.redirect_stdout(io.StringIO()):  # per-iteration lines; the row keeps the outcome
-        result = train_al_irl(demos, _al_irl_config(cell, seed), progress=False)
-    test = evaluate(result.policy(), demos.env_config(), episodes=p["episodes"], seed=p["test_seed"], progress=False)
+    with tempfile.TemporaryDirectory(prefix="sweep-al-irl-") as tmp:  # the row keeps the outcome, not the checkpoint
+        trained = algorithm("al-irl").train(_al_irl_config(cell, seed), demos, Path(tmp) / "checkpoint")
+        test = evaluate(
+            trained.policy(), demos.env_config(), episodes=p["episodes"], seed=p["test_seed"], progress=False
+        )
+    result = trained.native
     summary = test.summary()
     return {
         "success_rate": summary["success_rate"],
         "mean_steps": summary["mean_steps"],
         "reward_per_action": summary["reward_per_action"],
         "episodes": summary["episodes"],
-        "train_seconds": result.wall_time,
+        "train_seconds": trained.seconds,
         "chosen_iteration": result.chosen,
         "final_t": result.t[-1],
         "chosen_distance": result.distances[result.chosen],

@@ -19,12 +19,13 @@ end the sweep writes ``results.csv`` (one row per cell and seed), ``summary.csv`
 per cell: success rate with a 95 % Wilson interval, mean steps with a 95 % t interval,
 mean contacts per kind) and ``plots/`` (success and steps against each varied field).
 
-Ray: by default an embedded local Ray with one task per core. On a cluster, start Ray on
-every machine (``ray start --head --port 6379`` on one, ``ray start --address HEAD:6379`` on
-the others, each with this project's dependencies installed) and pass ``--address HEAD:6379``:
-the driver ships this checkout's ``shepherd_phys`` and ``agents`` packages to the workers and
-writes every row itself, so only files a cell reads (checkpoints, a ``demos`` file) must exist
-on the workers.
+Ray (``agents.sweeps.ray_runtime``): by default an embedded local Ray with one task per core,
+listening on 127.0.0.1 only. On a cluster (on a trusted network: by default Ray's servers let
+anyone who reaches them run code), start Ray on every machine (``ray start --head --port 6379``
+on one, ``ray start --address HEAD:6379`` on the others, each with this project's dependencies
+installed) and pass ``--address HEAD:6379``: the driver ships this checkout's ``shepherd_phys``
+and ``agents`` packages to the workers and writes every row itself, so only files a cell reads
+(checkpoints, a ``demos`` file) must exist on the workers.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ import json
 import math
 import os
 import sys
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from agents.sweeps.jobs import CONTACT_COLUMNS, get_job, run_cell
+from agents.sweeps.ray_runtime import run_tasks
 from shepherd_phys.fileio import atomic_path, read_json, write_json_atomic
 
 try:
@@ -249,57 +251,6 @@ def _record(out: Path, cell: Cell, job: str, result: Mapping[str, Any]) -> dict[
 
 
 # -- running ---------------------------------------------------------------------------------------
-def init_ray(address: str | None) -> bool:
-    """Start (or attach to) Ray unless it is running; True when this call started it."""
-    import logging
-
-    import ray
-
-    if ray.is_initialized():
-        return False
-    if address is None:  # "local": a new Ray of our own even when `ray start` left a cluster running
-        ray.init(
-            address="local",
-            num_cpus=os.cpu_count(),
-            include_dashboard=False,
-            logging_level=logging.ERROR,
-            log_to_driver=False,
-        )
-    else:  # ship this checkout's code to the cluster; its nodes need the dependencies installed
-        import agents
-        import shepherd_phys
-
-        ray.init(
-            address=address,
-            logging_level=logging.ERROR,
-            log_to_driver=False,
-            runtime_env={"py_modules": [shepherd_phys, agents]},
-        )
-    return True
-
-
-def _run_on_ray(job: str, cells: Sequence[Cell], address: str | None) -> Iterator[tuple[Cell, dict[str, Any]]]:
-    """Run ``cells`` as Ray tasks (one CPU each); yield each (cell, result) as it finishes."""
-    import ray
-
-    started = init_ray(address)
-    try:
-        task = ray.remote(num_cpus=1, max_retries=0)(run_cell)
-        pending = {task.remote(job, cell.fields, cell.seed): cell for cell in cells}
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                cell = pending.pop(ref)
-                try:
-                    result = ray.get(ref)
-                except ray.exceptions.RayError as exc:  # the worker died (crash, out of memory)
-                    result = {"status": "error", "error": f"{type(exc).__name__}: {str(exc).splitlines()[0]}"}
-                yield cell, result
-    finally:
-        if started:
-            ray.shutdown()
-
-
 @dataclass(frozen=True)
 class SweepOutcome:
     rows: list[dict[str, Any]]
@@ -334,7 +285,10 @@ def run_sweep(
     try:
         if todo:
             with tqdm(total=len(todo), desc=f"sweep {spec.job}", unit="cell", disable=not progress) as bar:
-                for cell, result in _run_on_ray(spec.job, todo, address):
+                for i, result, error in run_tasks(run_cell, [(spec.job, c.fields, c.seed) for c in todo], address):
+                    cell = todo[i]
+                    if error is not None:  # the worker died (crash, out of memory): run_cell itself never raises
+                        result = {"status": "error", "error": error}
                     rows[cell.id] = _record(out, cell, spec.job, result)
                     ran += 1
                     if result["status"] != "ok":

@@ -1,0 +1,58 @@
+"""Statistics over training seeds (rliable) against hand-computed values."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.evaluation import seed_stats
+
+
+@pytest.fixture(autouse=True)
+def _fewer_bootstrap_draws(monkeypatch):
+    monkeypatch.setattr(seed_stats, "BOOTSTRAP_REPS", 300)
+
+
+def test_mean_and_iqm_with_intervals():
+    # IQM of 8 runs: the mean of the middle 4 (3, 4, 5, 6) = 4.5; a 1000-step outlier does not move it
+    stats = seed_stats.aggregate([1, 2, 3, 4, 5, 6, 7, 1000])
+    assert stats["iqm"][0] == pytest.approx(4.5)
+    assert stats["mean"][0] == pytest.approx(1028 / 8)
+    for point, low, high in stats.values():
+        assert low <= point <= high
+    assert seed_stats.aggregate([225.0]) == {"mean": [225.0, 225.0, 225.0], "iqm": [225.0, 225.0, 225.0]}
+    assert seed_stats.aggregate([2.0, 4.0]) == seed_stats.aggregate([2.0, 4.0])  # a fixed bootstrap seed
+
+
+def test_probability_of_improvement_counts_pairs():
+    # X beats Y in 3 of 4 pairs (2 > 1, 3 > 1, 3 > 2; 2 vs 2 ties: half) -> (3 + 0.5) / 4
+    p, low, high = seed_stats.probability_of_improvement([2.0, 3.0], [1.0, 2.0])
+    assert p == pytest.approx(3.5 / 4) and 0 <= low <= p <= high <= 1
+    assert seed_stats.probability_of_improvement([5.0, 6.0], [1.0])[0] == 1.0  # against one deterministic run
+    assert seed_stats.probability_of_improvement([1.0, 1.0], [1.0, 1.0])[0] == 0.5
+
+
+def test_speed_is_the_demonstrator_normalised_score():
+    np.testing.assert_allclose(seed_stats.speed([200.0, 400.0], 220.0), [1.1, 0.55])
+    with pytest.raises(ValueError, match="positive"):
+        seed_stats.speed([0.0], 220.0)
+
+
+def test_performance_profile_is_the_fraction_of_runs_above_tau():
+    profiles, cis = seed_stats.performance_profiles({"a": [0.5, 1.0, 1.5, 2.0]}, np.array([0.0, 0.75, 1.25, 3.0]))
+    np.testing.assert_allclose(profiles["a"], [1.0, 0.75, 0.5, 0.0])
+    assert cis["a"].shape == (2, 4)
+
+
+@pytest.mark.parametrize("bad", [[], [float("nan")], [1.0, float("inf")]])
+def test_scores_must_be_finite(bad):
+    with pytest.raises(ValueError, match="finite"):
+        seed_stats.aggregate(bad)
+
+
+def test_row_statistics_and_format():
+    runs = [{"mean_steps": s, "success_rate": 1.0, "reward_per_action": 0.14} for s in (210.0, 220.0, 230.0)]
+    stats = seed_stats.row_statistics(runs)
+    assert stats["mean_steps"]["per_seed"] == [210.0, 220.0, 230.0]
+    assert stats["success_rate"]["iqm"] == [1.0, 1.0, 1.0]
+    assert seed_stats.format_interval([0.5, 0.25, 0.75], 0, percent=True) == "50 [25, 75] %"
