@@ -201,7 +201,7 @@ def _train_logger(args: argparse.Namespace) -> Any:
     from agents.checkpoint import LOGS
     from agents.logger import RunLogger
 
-    return RunLogger(args.log_dir or Path(args.out) / LOGS, echo=tqdm.write)
+    return RunLogger(getattr(args, "log_dir", None) or Path(args.out) / LOGS, echo=tqdm.write)
 
 
 def train_bc(args: argparse.Namespace) -> int:

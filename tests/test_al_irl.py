@@ -256,6 +256,7 @@ def test_selection_margin_picks_the_most_successful_then_fastest_policy_near_the
 
 def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, monkeypatch) -> None:
     import agents.irl.al_irl as al_irl
+    import agents.registry as registry
     from shepherd_cli.main import main
 
     demos, *_ = tiny_run
@@ -267,15 +268,18 @@ def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, m
         return dataclasses.make_dataclass("Result", ["chosen", "wall_time"])(1, 0.0)
 
     monkeypatch.setattr(al_irl, "train_al_irl", fake_train)
+    monkeypatch.setattr(registry, "al_irl_summary", lambda result, cfg: {"text": "summary"})
     argv = ["train", "al-irl", "--demos", str(tmp_path / "demos.npz"), "--out", str(tmp_path / "ck"), "--pure"]
     flags = ["--seed", "2", "--pre-activation-weight", "0.25", "--iterations", "6", "--background-radius", "1.5"]
     assert main([*argv, *flags, "--no-background-feature"]) == 0
     cfg, pure = seen["cfg"], ALIRLConfig.pure()
     assert cfg.ddpg.pre_activation_weight == 0.25 and cfg.ddpg.seed == pure.ddpg.seed + 2
     assert cfg.max_iterations == 6 and cfg.seed == 2 and cfg.background_radius == 1.5 and not cfg.background_feature
+    assert cfg.mc_seed == pure.mc_seed + 2_000  # --seed moves the Monte-Carlo seeds too
     same = dataclasses.replace(
         cfg,
         seed=0,
+        mc_seed=pure.mc_seed,
         max_iterations=pure.max_iterations,
         ddpg=pure.ddpg,
         bc=pure.bc,

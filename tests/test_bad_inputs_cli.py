@@ -176,8 +176,8 @@ def test_reproduce_out_that_is_a_file_is_refused_up_front(capsys, tmp_path):
 
 
 def test_reproduce_refuses_unrelated_checkpoint_folders_up_front(capsys, tmp_path):
-    (tmp_path / "checkpoints").mkdir()
-    _unrelated_folder(tmp_path / "checkpoints").rename(tmp_path / "checkpoints" / "ddpg")
+    (tmp_path / "checkpoints" / "ddpg").mkdir(parents=True)
+    _unrelated_folder(tmp_path / "checkpoints").rename(tmp_path / "checkpoints" / "ddpg" / "seed1")
     assert _exit_code(["reproduce", "--quick", "--out", str(tmp_path)]) == 2
     assert "not a shepherd-phys checkpoint" in _error_line(capsys)
     assert not (tmp_path / "demos.npz").exists()

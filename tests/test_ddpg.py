@@ -331,4 +331,4 @@ def test_cli_train_writes_checkpoint_and_resumes(tmp_path, capsys):
     assert cli_train(args) == 0
     resumed = DDPG.load(tmp_path / "ddpg")
     assert resumed.global_step == 250 and resumed.episodes == 5
-    assert "250 steps" in capsys.readouterr().out
+    assert "ddpg: 250 env steps (5 episodes" in capsys.readouterr().out
