@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from gymnasium import spaces
 
-from agents.rl.ddpg import DDPG, DDPGConfig, FlatAdam, load_actor
+from agents.rl.ddpg import DDPG, PLAIN_DDPG, DDPGConfig, FlatAdam, load_actor
 from agents.rl.networks import Actor, ActorPolicy, Critic, MLPKernel, flatten_parameters
 from agents.rl.replay import ReplayMemory
 from agents.rl.rewards import EnvReward, LinearFeatureReward
@@ -54,6 +54,7 @@ def toy_config(**overrides) -> DDPGConfig:
         epsilon_decay=0.8,
         noise_std=0.2,
         seed=0,
+        **PLAIN_DDPG,  # the toy env is not ShepherdPhys: one env, and the plain update these tests check
     )
     return DDPGConfig(**{**base, **overrides})
 
@@ -322,13 +323,13 @@ def test_cli_train_writes_checkpoint_and_resumes(tmp_path, capsys):
 
     from shepherd_cli.commands import train_ddpg as cli_train
 
-    args = Namespace(out=str(tmp_path / "ddpg"), steps=150, seed=0, resume=False, sheep=3, preset="open", max_steps=50)
-    assert cli_train(args) == 0
-    assert DDPG.load(tmp_path / "ddpg").global_step == 150
+    args = Namespace(out=str(tmp_path / "ddpg"), steps=160, seed=0, resume=False, sheep=3, preset="open", max_steps=10)
+    assert cli_train(args) == 0  # 20 steps of 8 paddocks: 2 episodes each
+    assert DDPG.load(tmp_path / "ddpg").global_step == 160
     with pytest.raises(ValueError, match="--resume"):
         cli_train(args)
-    args.resume, args.steps = True, 250
+    args.resume, args.steps = True, 256
     assert cli_train(args) == 0
     resumed = DDPG.load(tmp_path / "ddpg")
-    assert resumed.global_step == 250 and resumed.episodes == 5
-    assert "ddpg: 250 env steps (5 episodes" in capsys.readouterr().out
+    assert resumed.global_step == 256 and resumed.episodes == 24
+    assert "ddpg: 256 env steps (24 episodes" in capsys.readouterr().out

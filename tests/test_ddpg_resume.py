@@ -11,7 +11,7 @@ from agents.checkpoint import load_checkpoint
 from shepherd_cli.main import main
 
 COMMON = ["--sheep", "50", "--max-steps", "20", "--seed", "3"]
-TOTAL = 1300  # DDPGConfig.learning_starts is 1000: the last 300 steps each do a gradient update
+TOTAL = 1304  # learning_starts is 1000: the last 304 env steps (38 batch steps of 8 paddocks) each do an update
 
 
 @pytest.fixture(scope="module")
@@ -21,8 +21,9 @@ def uninterrupted(tmp_path_factory) -> Path:
     return out
 
 
-# 1100 ends an episode (max-steps 20, no success that early); 1110 stops in the middle of one.
-@pytest.mark.parametrize("stop", [1100, 1110])
+# 8 paddocks step together: 1120 env steps end an episode in each (140 batch steps, max-steps 20, no
+# success that early); 1112 stop in the middle of one.
+@pytest.mark.parametrize("stop", [1120, 1112])
 def test_resume_equals_an_uninterrupted_run(uninterrupted, tmp_path, stop):
     out = tmp_path / "ck"
     assert main(["train", "ddpg", "--out", str(out), "--steps", str(stop), *COMMON]) == 0

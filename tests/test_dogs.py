@@ -324,7 +324,7 @@ def test_bc_and_ddpg_train_on_a_two_dog_centralised_task(tmp_path):
     result = evaluate(ActorPolicy(load_actor(tmp_path / "bc", "bc")), cfg, episodes=2, seed=5000, progress=False)
     assert result.episodes[0].actions.shape[1:] == (2, 2)
 
-    agent = DDPG(cfg, DDPGConfig(learning_starts=50, buffer_size=500, seed=3))
+    agent = DDPG(cfg, DDPGConfig(learning_starts=50, buffer_size=500, seed=3, n_envs=1))
     agent.learn(120, progress=False)
     assert (agent.obs_dim, agent.act_dim) == (16, 4) and agent.global_step == 120
     assert all(torch.isfinite(p).all() for p in agent.actor.module.parameters())

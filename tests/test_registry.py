@@ -90,7 +90,7 @@ def test_each_kind_trains_saves_and_loads_back_through_the_registry(tmp_path, de
     cfg = _tiny_config(kind)
     assert isinstance(cfg, entry.config())
     out = tmp_path / kind
-    data, options = (demos, {}) if entry.needs_demos else (ENV, {"steps": 150})
+    data, options = (demos, {}) if entry.needs_demos else (ENV, {"steps": 400})  # 50 steps of 8 paddocks
     logger = RecordingLogger()
     result = entry.train(cfg, data, out, logger, **options)
 
@@ -110,7 +110,7 @@ def test_each_kind_trains_saves_and_loads_back_through_the_registry(tmp_path, de
         np.testing.assert_array_equal(stored.act(o), trained.act(o))
     if kind == "ddpg":
         agent = entry.load(out)
-        assert agent.global_step == result.native.global_step == 150 and agent.episodes == result.native.episodes
+        assert agent.global_step == result.native.global_step == 400 and agent.episodes == result.native.episodes
 
 
 class RecordingLogger:

@@ -10,16 +10,14 @@ from pathlib import Path
 import pytest
 
 from agents.evaluation import seed_stats
+from agents.evaluation.report import PAPER_TABLE_III, bar_checks, render_report
+from agents.evaluation.rows import LEARNED, QUICK, ROWS, ReproduceConfig, checkpoint_dir, row_config
 
 
 @pytest.fixture(autouse=True)
 def _fewer_bootstrap_draws(monkeypatch):
     """The report's statistics with 200 bootstrap draws instead of 2,000 (seconds, not tens of seconds)."""
     monkeypatch.setattr(seed_stats, "BOOTSTRAP_REPS", 200)
-
-
-from agents.evaluation.report import PAPER_TABLE_III, bar_checks, render_report
-from agents.evaluation.rows import LEARNED, QUICK, ROWS, ReproduceConfig, checkpoint_dir, row_config
 
 
 def _test(steps: float, success: float = 1.0, rpa: float = 0.14) -> dict:
@@ -203,4 +201,6 @@ def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_pa
     forged.write_text(json.dumps(data))
     assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
     again = json.loads((out / "results.json").read_text())
-    assert again["rows"] == results["rows"]
+    tests = lambda res: [[run["test"] for run in row["runs"]] for row in res["rows"]]  # noqa: E731
+    assert tests(again) == tests(results)  # retrained bit for bit (only its timing differs)
+    assert json.loads(forged.read_text())["fingerprint"] != "0" * 64

@@ -84,7 +84,7 @@ from shepherd_phys.rollout import summarise
 
 
 def _default_ddpg() -> DDPGConfig:
-    return DDPGConfig(
+    return DDPGConfig.paper(
         learning_starts=500,
         epsilon_start=0.1,
         epsilon_decay=0.99,
@@ -93,7 +93,8 @@ def _default_ddpg() -> DDPGConfig:
         critic_lr=1e-3,
         actor_lr=3e-5,
         seed=100_000,
-    )  # actor lr 3e-5: fine-tuning the BC actor, not relearning it (NOTES.md, "Hybrid AL-IRL")
+    )  # actor lr 3e-5: fine-tuning the BC actor, not relearning it (NOTES.md, "Hybrid AL-IRL"); the
+    # paper's plain DDPG: TD3's tricks and batched collection did not help the hybrid (NOTES.md, session 6)
 
 
 @dataclass
@@ -201,7 +202,7 @@ class ALIRLConfig:
         epsilon from 1, the demonstrations in each DDPG's replay memory, the goal as its own
         feature, and per iteration the snapshot with the largest w . mu (no success guard) of a
         120k-step run (NOTES.md, "Pure AL-IRL, session 3")."""
-        ddpg = DDPGConfig(seed=100_000, critic_lr=1e-3)
+        ddpg = DDPGConfig.paper(seed=100_000, critic_lr=1e-3)
         return cls(
             **{
                 "bc_init": False,

@@ -5,13 +5,20 @@ except the critic learning rate, see its field; ``DDPGConfig.paper()`` has them 
 ``FlatAdam``, ``TrainLog``, then ``DDPG`` (exploration, the update, ``learn``, save/load) and
 ``load_actor``. ``shepherd-phys train ddpg`` (``shepherd_cli``) runs it on the env's hand-designed reward.
 
+Options beyond the paper's DDPG, each off by default (``DDPGConfig`` documents them):
+collection from ``n_envs`` paddocks stepped together (``shepherd_phys.vector.ShepherdVectorEnv``);
+TD3's three tricks (Fujimoto et al. 2018): ``twin_critics`` (clipped double Q),
+``target_noise_std`` / ``target_noise_clip`` (target-policy smoothing) and ``policy_delay``;
+and ``n_step`` returns.
+
 Speed: each env step does one gradient update on a minibatch of 64, where torch's per-op
 and autograd overheads dwarf the arithmetic of a 32-16 MLP. So the update runs without
 autograd: ``agents.rl.networks.MLPKernel`` computes the chain rule explicitly, all parameters of
 a network live in one flat tensor (Adam and the soft update are a few ops on it), the
 replay memory gathers into preallocated buffers, and exploration calls a numpy forward
 pass on views of the actor's weights. The maths is exactly DDPG as in SB3 / CleanRL:
-critic step, then actor step through the updated critic, then Polyak averaging.
+critic step, then actor step through the updated critic, then Polyak averaging (with the TD3
+options: both critics, then every ``policy_delay``-th update the actor and all targets).
 
 Used by AL-IRL: ``DDPG(env_config, cfg, reward_fn=LinearFeatureReward(phi, theta),
 actor_init=bc_actor.state_dict())`` then ``.learn(steps)`` and ``.policy()``; assigning
@@ -36,9 +43,21 @@ import torch
 from tqdm import tqdm
 
 from agents.checkpoint import check_buffer_size, check_hidden, load_checkpoint, save_checkpoint
+from agents.logger import Logger, NullLogger
 from agents.rl.networks import Actor, ActorPolicy, Critic, MLPKernel, NumpyActor, flatten_parameters
 from agents.rl.replay import ReplayMemory
 from agents.rl.rewards import EnvReward, RewardFunction
+from agents.seeding import check_training_seed
+
+PLAIN_DDPG: dict[str, Any] = {
+    "n_envs": 1,
+    "twin_critics": False,
+    "target_noise_std": 0.0,
+    "policy_delay": 1,
+    "n_step": 1,
+}
+"""The paper's DDPG (one env, one critic, no target smoothing, no delay, one-step returns): what the
+stabilisers that default on since session 6 (NOTES.md, "DDPG that learns every time") switch off."""
 
 
 @dataclass
@@ -75,7 +94,27 @@ class DDPGConfig:
     epsilon_min: float = 0.0
     """Floor of epsilon (paper: decreased towards 0)."""
     updates_per_step: int = 1
-    """Gradient updates per env step once learning has started."""
+    """Gradient updates per env step once learning has started. Counted in env steps, not batch
+    steps: with ``n_envs`` paddocks each batch step (``n_envs`` env steps) does ``n_envs *
+    updates_per_step`` updates, so updates per collected transition do not depend on ``n_envs``."""
+    n_envs: int = 8
+    """Paddocks collected from at once (default 8; the paper: 1): > 1 steps a ``ShepherdVectorEnv`` of that many (one actor
+    forward pass and one physics call per batch step; ShepherdPhys only, not ``env_fn``). Episode k
+    (k-th started, counted over all paddocks in paddock order) still resets with seed + k."""
+    twin_critics: bool = True
+    """TD3's clipped double Q (default on; the paper: off): two critics, each regressed on y = r + gamma min(Q1', Q2')(s', a');
+    the actor ascends Q1."""
+    target_noise_std: float = 0.2
+    """TD3's target-policy smoothing: std of Gaussian noise added to pi'(s') in the TD target
+    (TD3 and the default: 0.2; 0: none, the paper)."""
+    target_noise_clip: float = 0.5
+    """The smoothing noise is clipped to +-this before a' is clipped to [-1, 1] (TD3: 0.5)."""
+    policy_delay: int = 2
+    """Actor and target networks are updated once per this many critic updates (TD3 and the
+    default: 2; the paper: 1)."""
+    n_step: int = 1
+    """Steps of the return in the TD target: y = sum_k<m gamma^k r_t+k + gamma^m Q'(s_t+m, .), with
+    m = n_step or fewer at an episode's end (``ReplayMemory``; rewards are still recomputed)."""
     pre_activation_weight: float = 0.0
     """Weight lambda of a penalty lambda * mean ||u||^2 on the actor's pre-tanh outputs u, added to
     the actor loss -Q(s, pi(s)) (rlkit's DDPG ``policy_pre_activation_weight``). 0: the paper's
@@ -88,11 +127,16 @@ class DDPGConfig:
 
     def __post_init__(self) -> None:
         check_hidden(self.hidden, "DDPGConfig")
+        if not isinstance(self.twin_critics, bool):
+            raise ValueError(f"DDPGConfig: twin_critics must be a bool, got {self.twin_critics!r}")
         check_buffer_size(self.buffer_size, "DDPGConfig")
         ints = {
             "batch_size": 1,
             "total_steps": 1,
             "updates_per_step": 1,
+            "n_envs": 1,
+            "policy_delay": 1,
+            "n_step": 1,
             "torch_threads": 1,
             "learning_starts": 0,
             "seed": 0,
@@ -112,6 +156,8 @@ class DDPGConfig:
             "epsilon_decay": (0, 1),
             "epsilon_min": (0, 1),
             "pre_activation_weight": (0, 100),
+            "target_noise_std": (0, 10),
+            "target_noise_clip": (0, 10),
         }
         for name, (low, high) in ranges.items():
             value = getattr(self, name)
@@ -129,8 +175,13 @@ class DDPGConfig:
 
     @classmethod
     def paper(cls, **overrides: Any) -> DDPGConfig:
-        """The paper's exact values (Section V.D): learning rate 1e-4 for actor and critic."""
-        return cls(**{"actor_lr": 1e-4, "critic_lr": 1e-4, **overrides})
+        """The paper's exact values (Section V.D): plain DDPG on one env (``PLAIN_DDPG``), learning
+        rate 1e-4 for actor and critic."""
+        return cls(**{"actor_lr": 1e-4, "critic_lr": 1e-4, **PLAIN_DDPG, **overrides})
+
+    def with_seed(self, seed: int) -> DDPGConfig:
+        """This config for training seed ``seed``: its ``seed`` moved by ``seed`` (0: unchanged)."""
+        return dataclasses.replace(self, seed=self.seed + check_training_seed(seed))
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -143,7 +194,7 @@ class DDPGConfig:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"unknown DDPGConfig fields {unknown}")
-        values = dict(data)
+        values = {**PLAIN_DDPG, **data}  # a config saved before these fields existed was plain DDPG
         if "hidden" in values:
             values["hidden"] = tuple(values["hidden"])
         return cls(**values)
@@ -189,11 +240,14 @@ class FlatAdam:
 
 @dataclass
 class TrainLog:
-    """Per-episode statistics of training, measured with the env's own reward."""
+    """Per-episode statistics of training, measured with the env's own reward, in the order episodes end."""
 
     episode_returns: list[float] = field(default_factory=list)
     episode_lengths: list[int] = field(default_factory=list)
     episode_successes: list[bool] = field(default_factory=list)
+    episode_seeds: list[int] = field(default_factory=list)
+    """Each episode's reset seed (with several paddocks episodes end out of seed order; empty in
+    checkpoints written before it was recorded)."""
     steps: int = 0
     """Env steps taken."""
     wall_time: float = 0.0
@@ -208,9 +262,14 @@ class TrainLog:
             self.episode_returns[episode:],
             self.episode_lengths[episode:],
             self.episode_successes[episode:],
+            self.episode_seeds[episode:],
             self.steps - steps,
             self.wall_time - wall_time,
         )
+
+
+LOG_EVERY_UPDATES = 1_000
+"""``learn`` reports ``ddpg/critic_loss`` and ``ddpg/epsilon`` once per this many updates."""
 
 
 class _Net:
@@ -222,15 +281,64 @@ class _Net:
         self.kernel = MLPKernel(module.net, views)
 
 
+class _OneEnv:
+    """A single Gymnasium env behind the batch interface ``learn`` steps: a batch of one."""
+
+    num_envs = 1
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+
+    def reset(self, envs: np.ndarray, seeds: list[int]) -> np.ndarray:
+        obs, _ = self.env.reset(seed=seeds[0])
+        return np.array(obs, np.float32, ndmin=2)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(obs, rewards, terminated, truncated, success), one row each."""
+        obs, reward, terminated, truncated, info = self.env.step(actions[0])
+        success = bool(info.get("success", terminated))
+        return (
+            np.array(obs, np.float32, ndmin=2),
+            np.array([float(reward)]),
+            np.array([terminated], np.bool_),
+            np.array([truncated], np.bool_),
+            np.array([success], np.bool_),
+        )
+
+
+class _Paddocks:
+    """A ``ShepherdVectorEnv`` behind the same interface. ``learn`` resets each ended paddock with
+    its next seed (``reset_mask``) right after the step that ended it, so the env's own NEXT_STEP
+    autoreset (unseeded) never happens."""
+
+    def __init__(self, env: Any) -> None:
+        self.env, self.num_envs = env, env.num_envs
+
+    def reset(self, envs: np.ndarray, seeds: list[int]) -> np.ndarray:
+        mask = np.zeros(self.num_envs, np.bool_)
+        mask[envs] = True
+        seed_list: list[int | None] = [None] * self.num_envs
+        for i, seed in zip(envs, seeds):
+            seed_list[i] = seed
+        obs, _ = self.env.reset(seed=seed_list, options={"reset_mask": mask})
+        return np.array(obs[envs], np.float32)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        return np.array(obs, np.float32), rewards, terminated, truncated, info["success"]
+
+
 class DDPG:
-    """DDPG agent on ``ShepherdEnv(env_config)`` or any env from ``env_fn``.
+    """DDPG agent on ``ShepherdEnv(env_config)`` (or ``cfg.n_envs`` of them batched) or any env from ``env_fn``.
 
     The env needs a Box observation (D,) and a Box(-1, 1, (A,)) action and the Gymnasium
     step API. Exploration per step: during ``learning_starts`` a uniform random action; then
     with probability epsilon a uniform random action (epsilon = max(epsilon_min,
-    epsilon_start * epsilon_decay ** episodes): our reading of the paper's decaying
+    epsilon_start * epsilon_decay ** k) for the k-th episode: our reading of the paper's decaying
     epsilon-greedy), else the actor's action plus N(0, noise_std) noise, clipped to [-1, 1].
-    Time-limit truncation bootstraps from the stored next state; termination does not.
+    With several paddocks the draws are made paddock by paddock in order, each with its
+    episode's epsilon. Time-limit truncation bootstraps from the stored next state; termination
+    does not.
     """
 
     def __init__(
@@ -245,16 +353,28 @@ class DDPG:
         self.reward_fn: RewardFunction = reward_fn or EnvReward()
         if env_fn is None:
             from shepherd_phys.config import make_config
-            from shepherd_phys.env import ShepherdEnv
 
             env_config = env_config or make_config()
-            self.env = ShepherdEnv(env_config)
+        if cfg.n_envs > 1:
+            if env_fn is not None:
+                raise ValueError("DDPGConfig: n_envs > 1 collects from ShepherdVectorEnv(env_config), not from env_fn")
+            from shepherd_phys.vector import ShepherdVectorEnv
+
+            self.env = ShepherdVectorEnv(cfg.n_envs, config=env_config)
+            self._batch_env: _OneEnv | _Paddocks = _Paddocks(self.env)
+            obs_space, action_space = self.env.single_observation_space, self.env.single_action_space
         else:
-            self.env = env_fn()
-        self.env = flat_env(self.env)
+            if env_fn is None:
+                from shepherd_phys.env import ShepherdEnv
+
+                self.env = flat_env(ShepherdEnv(env_config))
+            else:
+                self.env = flat_env(env_fn())
+            self._batch_env = _OneEnv(self.env)
+            obs_space, action_space = self.env.observation_space, self.env.action_space
         self.env_config = env_config
-        obs_dim, act_dim = self.env.observation_space.shape[0], self.env.action_space.shape[0]
-        if not (np.all(self.env.action_space.low == -1) and np.all(self.env.action_space.high == 1)):
+        obs_dim, act_dim = obs_space.shape[0], action_space.shape[0]
+        if not (np.all(action_space.low == -1) and np.all(action_space.high == 1)):
             raise ValueError("DDPG expects a Box(-1, 1) action space")
         torch.set_num_threads(cfg.torch_threads)
 
@@ -262,22 +382,36 @@ class DDPG:
             torch.manual_seed(cfg.seed)
             actor = Actor(obs_dim, act_dim, cfg.hidden, cfg.obs_scale)
             critic = Critic(obs_dim, act_dim, cfg.hidden, cfg.obs_scale)
+            critic2 = Critic(obs_dim, act_dim, cfg.hidden, cfg.obs_scale) if cfg.twin_critics else None
         if actor_init is not None:
             actor.load_state_dict(actor_init)
-        actor_target = Actor(obs_dim, act_dim, cfg.hidden, cfg.obs_scale)
-        critic_target = Critic(obs_dim, act_dim, cfg.hidden, cfg.obs_scale)
-        actor_target.load_state_dict(actor.state_dict())
-        critic_target.load_state_dict(critic.state_dict())
-        self.actor, self.critic = _Net(actor), _Net(critic)
-        self.actor_target, self.critic_target = _Net(actor_target), _Net(critic_target)
+
+        def target_of(online: Actor | Critic) -> _Net:
+            target = type(online)(obs_dim, act_dim, cfg.hidden, cfg.obs_scale)
+            target.load_state_dict(online.state_dict())
+            return _Net(target)
+
+        self.actor, self.actor_target = _Net(actor), target_of(actor)
+        self.critic, self.critic_target = _Net(critic), target_of(critic)
         self.actor_opt = FlatAdam(self.actor.params, self.actor.grads, cfg.actor_lr)
         self.critic_opt = FlatAdam(self.critic.params, self.critic.grads, cfg.critic_lr)
+        self.critic2: _Net | None = None
+        self.critic2_target: _Net | None = None
+        self.critic2_opt: FlatAdam | None = None
+        self._critics = [(self.critic, self.critic_target, self.critic_opt)]
+        if critic2 is not None:
+            self.critic2, self.critic2_target = _Net(critic2), target_of(critic2)
+            self.critic2_opt = FlatAdam(self.critic2.params, self.critic2.grads, cfg.critic_lr)
+            self._critics.append((self.critic2, self.critic2_target, self.critic2_opt))
         self._explore_forward = NumpyActor(actor, copy=False)  # follows in-place updates
 
-        explore_seed, replay_seed = np.random.SeedSequence(cfg.seed).spawn(2)
+        explore_seed, replay_seed, noise_seed = np.random.SeedSequence(cfg.seed).spawn(3)
         self.rng = np.random.default_rng(explore_seed)
+        self.noise_rng = np.random.default_rng(noise_seed)  # target-policy smoothing
         replay_rng = np.random.default_rng(replay_seed)
-        self.replay = ReplayMemory(cfg.buffer_size, obs_dim, act_dim, cfg.batch_size, replay_rng)
+        self.replay = ReplayMemory(
+            cfg.buffer_size, obs_dim, act_dim, cfg.batch_size, replay_rng, n_step=cfg.n_step, gamma=cfg.gamma
+        )
         self.obs_dim, self.act_dim = obs_dim, act_dim
         # constant dL/dQ of the actor loss -mean(Q(s, pi(s)))
         self._actor_loss_grad = torch.full((cfg.batch_size, 1), -1.0 / cfg.batch_size)
@@ -285,51 +419,112 @@ class DDPG:
         self.global_step = 0
         self.updates = 0
         self.episodes = 0
+        """Episodes finished."""
+        self.episodes_started = 0
+        """Episodes begun: the next one resets with seed ``cfg.seed + episodes_started``."""
         self.log = TrainLog()
-        self._obs: np.ndarray | None = None  # None: the next step starts a new episode
-        self._episode_return = 0.0
-        self._episode_length = 0
-        self.epsilon = cfg.epsilon_start
+        n = cfg.n_envs
+        self._obs: np.ndarray | None = None  # (n_envs, D); None: the next step begins an episode in every paddock
+        self._episode_seed = np.zeros(n, np.int64)
+        self._episode_return = np.zeros(n)
+        self._episode_length = np.zeros(n, np.int64)
+        self._epsilon = np.full(n, cfg.epsilon_start)
+        self._td_errors: list[torch.Tensor] = []
+
+    @property
+    def epsilon(self) -> float:
+        """The exploration epsilon of the current episode (the mean over paddocks)."""
+        return float(self._epsilon.mean())
 
     # -- acting -----------------------------------------------------------------------------
-    def _start_episode(self) -> None:
+    def _episode_epsilon(self, k: int) -> float:
         cfg = self.cfg
-        self._obs, _ = self.env.reset(seed=cfg.seed + self.episodes)
-        self._episode_return, self._episode_length = 0.0, 0
-        self.epsilon = max(cfg.epsilon_min, cfg.epsilon_start * cfg.epsilon_decay**self.episodes)
+        return max(cfg.epsilon_min, cfg.epsilon_start * cfg.epsilon_decay**k)
+
+    def _start_episodes(self, envs: np.ndarray) -> None:
+        """Reset paddocks ``envs`` (in order) for the next episodes: the k-th gets seed + k."""
+        ks = [self.episodes_started + j for j in range(len(envs))]
+        self.episodes_started += len(envs)
+        seeds = [self.cfg.seed + k for k in ks]
+        self._episode_seed[envs] = seeds
+        self._episode_return[envs] = 0.0
+        self._episode_length[envs] = 0
+        self._epsilon[envs] = [self._episode_epsilon(k) for k in ks]
+        self._obs[envs] = self._batch_env.reset(envs, seeds)
 
     def _explore(self, obs: np.ndarray) -> np.ndarray:
+        """Exploring actions (n_envs, A) for observations (n_envs, D), drawn paddock by paddock."""
         cfg = self.cfg
-        if self.global_step < cfg.learning_starts or self.rng.random() < self.epsilon:
-            return self.rng.uniform(-1.0, 1.0, self.act_dim).astype(np.float32)
-        action = self._explore_forward(obs) + self.rng.normal(0.0, cfg.noise_std, self.act_dim)
-        return np.clip(action, -1.0, 1.0).astype(np.float32)
+        actions = np.empty((len(obs), self.act_dim), np.float32)
+        noise = np.zeros((len(obs), self.act_dim))
+        greedy = []
+        for i in range(len(obs)):
+            if self.global_step + i < cfg.learning_starts or self.rng.random() < self._epsilon[i]:
+                actions[i] = self.rng.uniform(-1.0, 1.0, self.act_dim)
+            else:
+                greedy.append(i)
+                noise[i] = self.rng.normal(0.0, cfg.noise_std, self.act_dim)
+        if greedy:  # NumpyActor: each row exactly the single observation's action
+            actions[greedy] = np.clip(self._explore_forward(obs[greedy]) + noise[greedy], -1.0, 1.0)
+        return actions
 
     # -- learning ---------------------------------------------------------------------------
-    def td_target(self, rewards: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+    def target_smoothing_noise(self, batch: int) -> torch.Tensor:
+        """TD3's target-policy smoothing noise clip(N(0, target_noise_std), +-target_noise_clip), (batch, A)."""
+        cfg = self.cfg
+        noise = self.noise_rng.normal(0.0, cfg.target_noise_std, (batch, self.act_dim))
+        return torch.from_numpy(noise.clip(-cfg.target_noise_clip, cfg.target_noise_clip).astype(np.float32))
+
+    def td_target(
+        self,
+        rewards: torch.Tensor,
+        next_obs: torch.Tensor,
+        terminated: torch.Tensor,
+        discount: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Eq. 15: y = w + gamma (1 - terminated) Q'(s', pi'(s')), shape (B, 1).
 
         Only a true terminal state stops the bootstrap; a time-limit truncation is stored
-        with ``terminated = 0`` and bootstraps from its real next state.
+        with ``terminated = 0`` and bootstraps from its real next state. ``discount`` (B,) replaces
+        gamma for n-step samples (gamma^m). TD3 options: Q' = min(Q1', Q2') with twin critics, and
+        a' = clip(pi'(s') + clipped noise, -1, 1) with ``target_noise_std`` > 0.
         """
-        next_s = next_obs * self.cfg.obs_scale
+        cfg = self.cfg
+        next_s = next_obs * cfg.obs_scale
         next_action = self.actor_target.kernel.forward(next_s)[-1].tanh_()
-        next_q = self.critic_target.kernel.forward(torch.cat((next_s, next_action), 1))[-1]
-        return torch.addcmul(rewards.unsqueeze(1), (1.0 - terminated).unsqueeze(1), next_q, value=self.cfg.gamma)
+        if cfg.target_noise_std > 0.0:
+            next_action.add_(self.target_smoothing_noise(len(next_s))).clamp_(-1.0, 1.0)
+        next_input = torch.cat((next_s, next_action), 1)
+        next_q = self.critic_target.kernel.forward(next_input)[-1]
+        if self.critic2_target is not None:
+            next_q = torch.minimum(next_q, self.critic2_target.kernel.forward(next_input)[-1])
+        not_done = (1.0 - terminated).unsqueeze(1)
+        if discount is None:
+            return torch.addcmul(rewards.unsqueeze(1), not_done, next_q, value=cfg.gamma)
+        return torch.addcmul(rewards.unsqueeze(1), not_done * discount.unsqueeze(1), next_q)
 
     def update(self) -> None:
-        """One gradient step of critic (Eq. 14-16) and actor (Eq. 17), then the soft update."""
+        """One gradient step of each critic (Eq. 14-16); every ``policy_delay``-th update also one of
+        the actor (Eq. 17) and the soft update of every target network."""
         cfg = self.cfg
-        obs, actions, rewards, next_obs, terminated = self.replay.sample(self.reward_fn)
+        obs, actions, rewards, next_obs, terminated, *discount = self.replay.sample(self.reward_fn)
         obs_s = obs * cfg.obs_scale
-        y = self.td_target(rewards, next_obs, terminated)
+        y = self.td_target(rewards, next_obs, terminated, *discount)
 
-        # Eq. 14, 16: critic regression on (Q(s, a) - y)^2, mean over the batch
-        acts = self.critic.kernel.forward(torch.cat((obs_s, actions), 1))
-        self.critic.kernel.backward(acts, (acts[-1] - y).mul_(2.0 / cfg.batch_size), param_grads=True)
-        self.critic_opt.step()
+        # Eq. 14, 16: each critic regresses on (Q(s, a) - y)^2, mean over the batch
+        critic_input = torch.cat((obs_s, actions), 1)
+        self._td_errors = []
+        for critic, _, optimizer in self._critics:
+            acts = critic.kernel.forward(critic_input)
+            td_error = acts[-1] - y
+            critic.kernel.backward(acts, td_error * (2.0 / cfg.batch_size), param_grads=True)
+            optimizer.step()
+            self._td_errors.append(td_error)
+        self.updates += 1
+        if self.updates % cfg.policy_delay:
+            return
 
-        # Eq. 17: actor ascends Q(s, pi(s)) of the updated critic; dQ/da flows through tanh
+        # Eq. 17: actor ascends Q(s, pi(s)) of the updated (first) critic; dQ/da flows through tanh
         actor_acts = self.actor.kernel.forward(obs_s)
         pi = actor_acts[-1].tanh()
         critic_acts = self.critic.kernel.forward(torch.cat((obs_s, pi), 1))
@@ -342,8 +537,14 @@ class DDPG:
 
         # soft target update: theta' <- tau theta + (1 - tau) theta'
         self.actor_target.params.lerp_(self.actor.params, cfg.tau)
-        self.critic_target.params.lerp_(self.critic.params, cfg.tau)
-        self.updates += 1
+        for critic, target, _ in self._critics:
+            target.params.lerp_(critic.params, cfg.tau)
+
+    def critic_loss(self) -> float:
+        """Mean squared TD error of the last update (averaged over the critics); NaN before any."""
+        if not self._td_errors:
+            return math.nan
+        return float(sum(float(td.square().mean()) for td in self._td_errors) / len(self._td_errors))
 
     def learn(
         self,
@@ -351,37 +552,53 @@ class DDPG:
         progress: bool = True,
         checkpoint_dir: str | Path | None = None,
         checkpoint_every: int = 10_000,
+        logger: Logger | None = None,
     ) -> TrainLog:
-        """Take ``total_steps`` more env steps (one ``update`` each once learning has started).
+        """Take ``total_steps`` more env steps (rounded up to a multiple of ``n_envs``), with
+        ``updates_per_step`` updates per env step once learning has started.
 
         Episodes continue across calls. With ``checkpoint_dir``, saves at the first episode end
-        after every ``checkpoint_every`` steps (so resuming from it is exact) and at the end.
+        after every ``checkpoint_every`` steps and at the end (``load`` resumes unfinished episodes
+        exactly). ``logger`` receives ``ddpg/episode_return``, ``ddpg/episode_length`` and
+        ``ddpg/success`` at each episode end and ``ddpg/critic_loss`` and ``ddpg/epsilon`` every
+        ``LOG_EVERY_UPDATES`` updates, at the global env step (None: no logging).
         Returns the log of this call; ``self.log`` accumulates over calls.
         """
-        cfg = self.cfg
+        cfg, n = self.cfg, self.cfg.n_envs
+        logger = logger or NullLogger()
         start = (self.episodes, self.log.steps, self.log.wall_time)
+        end = self.global_step + total_steps
         next_checkpoint = self.global_step + checkpoint_every
         t0 = time.perf_counter()
         with tqdm(total=total_steps, desc="ddpg", disable=not progress, leave=False, mininterval=0.5) as bar:
-            for _ in range(total_steps):
+            while self.global_step < end:
                 if self._obs is None:
-                    self._start_episode()
+                    self._obs = np.zeros((n, self.obs_dim), np.float32)
+                    self._start_episodes(np.arange(n))
                 obs = self._obs
-                action = self._explore(obs)
-                next_obs, reward, terminated, truncated, info = self.env.step(action)
-                self.replay.add(obs, action, reward, next_obs, terminated)
-                self._episode_return += float(reward)
+                actions = self._explore(obs)
+                next_obs, rewards, terminated, truncated, success = self._batch_env.step(actions)
+                for i in range(n):
+                    self.replay.add(obs[i], actions[i], rewards[i], next_obs[i], terminated[i], next_offset=n)
+                self._episode_return += rewards
                 self._episode_length += 1
-                self.global_step += 1
-                self.log.steps += 1
-                if self.global_step > cfg.learning_starts:
-                    for _ in range(cfg.updates_per_step):
-                        self.update()
-                bar.update(1)
-                if not (terminated or truncated):
-                    self._obs = next_obs
+                learning = min(n, max(0, self.global_step + n - cfg.learning_starts))  # env steps past the start
+                self.global_step += n
+                self.log.steps += n
+                updates_before = self.updates
+                for _ in range(cfg.updates_per_step * learning):
+                    self.update()
+                if self.updates // LOG_EVERY_UPDATES > updates_before // LOG_EVERY_UPDATES:
+                    logger.scalar("ddpg/critic_loss", self.critic_loss(), self.global_step)
+                    logger.scalar("ddpg/epsilon", self.epsilon, self.global_step)
+                bar.update(n)
+                self._obs = next_obs
+                ended = np.flatnonzero(terminated | truncated)
+                if len(ended) == 0:
                     continue
-                self._end_episode(bool(info.get("success", terminated)))
+                for i in ended:
+                    self._end_episode(int(i), bool(success[i]), logger)
+                self._start_episodes(ended)
                 bar.set_postfix(
                     ep=self.episodes,
                     ret=f"{self.log.episode_returns[-1]:.1f}",
@@ -398,12 +615,16 @@ class DDPG:
             self.save(checkpoint_dir)
         return self.log.since(*start)
 
-    def _end_episode(self, success: bool) -> None:
-        self.log.episode_returns.append(self._episode_return)
-        self.log.episode_lengths.append(self._episode_length)
+    def _end_episode(self, env: int, success: bool, logger: Logger) -> None:
+        episode_return, length = float(self._episode_return[env]), int(self._episode_length[env])
+        self.log.episode_returns.append(episode_return)
+        self.log.episode_lengths.append(length)
         self.log.episode_successes.append(success)
+        self.log.episode_seeds.append(int(self._episode_seed[env]))
         self.episodes += 1
-        self._obs = None
+        logger.scalar("ddpg/episode_return", episode_return, self.global_step)
+        logger.scalar("ddpg/episode_length", length, self.global_step)
+        logger.scalar("ddpg/success", float(success), self.global_step)
 
     def policy(self, name: str = "ddpg") -> ActorPolicy:
         """A frozen deterministic snapshot of the current actor (no exploration noise)."""
@@ -417,13 +638,18 @@ class DDPG:
         return actor
 
     # -- checkpoints ------------------------------------------------------------------------
+    def _network_names(self) -> list[str]:
+        names = ["actor", "critic", "actor_target", "critic_target"]
+        return names + (["critic2", "critic2_target"] if self.critic2 is not None else [])
+
     def save(self, directory: str | Path, include_replay: bool = True) -> Path:
         """Atomically write a ``kind="ddpg"`` checkpoint (replay memory too unless told not to).
 
-        An episode in progress is saved as its length: ``load`` replays its stored actions from
-        the episode's reset, so training resumes mid-episode exactly (with the replay memory).
+        Unfinished episodes are saved as their seeds and lengths: ``load`` replays their stored
+        actions from their resets, so training resumes mid-episode exactly (with the replay memory).
         """
         env_config = self.env_config.to_dict() if hasattr(self.env_config, "to_dict") else None
+        started = self._obs is not None
         meta = {
             "env_config": env_config,
             "network": self.actor.module.network_spec(),
@@ -433,20 +659,23 @@ class DDPG:
                 "global_step": self.global_step,
                 "updates": self.updates,
                 "episodes": self.episodes,
-                "episode_in_progress": self._episode_length if self._obs is not None else 0,
+                "episodes_started": self.episodes_started,
+                "episode_seeds": self._episode_seed.tolist() if started else [],
+                "episode_lengths": self._episode_length.tolist() if started else [],
             },
-            "rng": {"explore": self.rng.bit_generator.state, "replay": self.replay.rng.bit_generator.state},
+            "rng": {
+                "explore": self.rng.bit_generator.state,
+                "replay": self.replay.rng.bit_generator.state,
+                "target_noise": self.noise_rng.bit_generator.state,
+            },
             "train_log": self.log.to_dict(),
         }
         clone = lambda sd: {k: v.clone() for k, v in sd.items()}  # noqa: E731 - views -> own storage
-        tensors = {
-            "actor": clone(self.actor.module.state_dict()),
-            "critic": clone(self.critic.module.state_dict()),
-            "actor_target": clone(self.actor_target.module.state_dict()),
-            "critic_target": clone(self.critic_target.module.state_dict()),
-            "actor_optimizer": self.actor_opt.state_dict(),
-            "critic_optimizer": self.critic_opt.state_dict(),
-        }
+        tensors = {name: clone(getattr(self, name).module.state_dict()) for name in self._network_names()}
+        tensors["actor_optimizer"] = self.actor_opt.state_dict()
+        tensors["critic_optimizer"] = self.critic_opt.state_dict()
+        if self.critic2_opt is not None:
+            tensors["critic2_optimizer"] = self.critic2_opt.state_dict()
         arrays = {"replay": self.replay.state_arrays()} if include_replay else None
         return save_checkpoint(directory, "ddpg", meta, tensors, arrays)
 
@@ -466,44 +695,77 @@ class DDPG:
         try:
             env_config = ckpt.env_config() if env_fn is None else None
             agent = cls(env_config, cfg, reward_fn, env_fn=env_fn)
-            for name in ("actor", "critic", "actor_target", "critic_target"):
+            for name in agent._network_names():
                 getattr(agent, name).module.load_state_dict(ckpt.tensors[name])
             agent.actor_opt.load_state_dict(ckpt.tensors["actor_optimizer"])
             agent.critic_opt.load_state_dict(ckpt.tensors["critic_optimizer"])
+            if agent.critic2_opt is not None:
+                agent.critic2_opt.load_state_dict(ckpt.tensors["critic2_optimizer"])
             counters = ckpt.meta["counters"]
             agent.global_step, agent.updates = int(counters["global_step"]), int(counters["updates"])
             agent.episodes = int(counters["episodes"])
+            if "episode_seeds" in counters:
+                agent.episodes_started = int(counters["episodes_started"])
+                seeds, lengths = list(counters["episode_seeds"]), list(counters["episode_lengths"])
+            else:  # written before n_envs: one env and the length of its unfinished episode
+                length = int(counters.get("episode_in_progress", 0))
+                agent.episodes_started = agent.episodes + (length > 0)
+                seeds, lengths = ([cfg.seed + agent.episodes], [length]) if length else ([], [])
             agent.rng.bit_generator.state = ckpt.meta["rng"]["explore"]
             agent.replay.rng.bit_generator.state = ckpt.meta["rng"]["replay"]
+            if "target_noise" in ckpt.meta["rng"]:
+                agent.noise_rng.bit_generator.state = ckpt.meta["rng"]["target_noise"]
             agent.log = TrainLog(**ckpt.meta["train_log"])
             if "replay" in ckpt.arrays:
                 agent.replay.load_state_arrays(ckpt.arrays["replay"])
-                try:
-                    agent._restore_episode(int(counters.get("episode_in_progress", 0)))
-                except ValueError as exc:
-                    raise ValueError(f"{ckpt.header_path}: {exc}") from exc
+                if seeds:
+                    try:
+                        agent._restore_episodes([int(s) for s in seeds], [int(n) for n in lengths])
+                    except ValueError as exc:
+                        raise ValueError(f"{ckpt.header_path}: {exc}") from exc
         except (KeyError, TypeError, RuntimeError) as exc:
             header = Path(directory) / "checkpoint.json"
             raise ValueError(f"{header}: incomplete or inconsistent DDPG checkpoint ({exc!r})") from exc
         return agent
 
-    def _restore_episode(self, length: int) -> None:
-        """Bring the env back to step ``length`` of the unfinished episode by replaying its stored
-        actions from the episode's reset (an episode is a function of its seed and actions)."""
-        if not 0 < length <= len(self.replay):
-            return
-        self._start_episode()
-        idx = (self.replay.pos - length + np.arange(length)) % self.replay.capacity
-        for i in idx:
-            obs, reward, terminated, truncated, _ = self.env.step(self.replay.actions[i])
-            self._episode_return += float(reward)
-            self._episode_length += 1
-        if terminated or truncated or not np.array_equal(obs, self.replay.next_obs[idx[-1]]):
+    def _restore_episodes(self, seeds: list[int], lengths: list[int]) -> None:
+        """Bring every paddock back to step ``lengths[i]`` of its unfinished episode by replaying the
+        episode's stored actions from its reset with ``seeds[i]`` (an episode is a function of its
+        seed and actions). Paddocks step together, so each is reset when as many steps remain as
+        its episode has: all reach their stored states at the last step."""
+        n = self.cfg.n_envs
+        if len(seeds) != n or len(lengths) != n:
+            raise ValueError(f"{len(seeds)} unfinished episodes saved, expected one per paddock ({n})")
+        longest = max(lengths)
+        if min(lengths) < 0 or n * longest > len(self.replay):
+            raise ValueError(f"unfinished episodes of lengths {lengths} are not all in the replay memory")
+        self._obs = np.zeros((n, self.obs_dim), np.float32)
+        self._episode_seed[:] = seeds
+        self._episode_return[:], self._episode_length[:] = 0.0, 0
+        self._epsilon[:] = [self._episode_epsilon(seed - self.cfg.seed) for seed in seeds]
+        remaining = np.asarray(lengths)
+        failed = False
+        for steps_left in range(longest, -1, -1):
+            starting = np.flatnonzero(remaining == steps_left)
+            if len(starting):
+                self._obs[starting] = self._batch_env.reset(starting, [seeds[i] for i in starting])
+            if steps_left == 0:
+                break
+            # this step's transitions: steps_left batch steps before the newest, paddock i at offset i
+            idx = (self.replay.pos - n * steps_left + np.arange(n)) % self.replay.capacity
+            obs, rewards, terminated, truncated, _ = self._batch_env.step(self.replay.actions[idx])
+            live = remaining >= steps_left  # paddocks not yet reset step with whatever action: reset later
+            self._obs[live] = obs[live]
+            self._episode_return[live] += rewards[live]
+            self._episode_length[live] += 1
+            failed |= bool((terminated | truncated)[live].any())
+        last = (self.replay.pos - n + np.arange(n)) % self.replay.capacity
+        played = remaining > 0
+        if failed or not np.array_equal(self._obs[played], self.replay.next_obs[last][played]):
             raise ValueError(
-                f"replaying the unfinished episode ({length} steps) does not reach its stored state: "
+                f"replaying the unfinished episodes ({lengths} steps) does not reach their stored states: "
                 "the env differs from the one that trained this checkpoint"
             )
-        self._obs = obs
 
 
 def flat_env(env: Any) -> Any:

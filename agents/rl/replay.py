@@ -15,15 +15,34 @@ class ReplayMemory:
     with the torch tensors ``sample`` returns, so sampling allocates nothing per step. Those
     tensors are overwritten by the next ``sample`` call: use them before sampling again.
     The reward of a sample is ``reward_fn(obs, next_obs, env_reward)``, computed when sampled.
+
+    With ``n_step`` > 1 a sample is an n-step transition (s_t, a_t, sum_k gamma^k r_t+k,
+    s_t+m, terminated_t+m-1) with m <= n: the window stops at a terminal state, at a time
+    limit and at the newest stored step. Each reward r_t+k is recomputed from its stored states
+    as above, so a new reward function applies to n-step samples too. A transition's successor
+    in its episode is stored ``next_offset`` slots later (1 for a single env, the number of
+    paddocks for a batch of them); a successor whose obs is not the transition's next_obs
+    (another episode, e.g. after a time limit) ends the window.
     """
 
-    def __init__(self, capacity: int, obs_dim: int, act_dim: int, batch_size: int, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        capacity: int,
+        obs_dim: int,
+        act_dim: int,
+        batch_size: int,
+        rng: np.random.Generator,
+        n_step: int = 1,
+        gamma: float = 0.99,
+    ) -> None:
         self.capacity, self.batch_size, self.rng = int(capacity), int(batch_size), rng
+        self.n_step, self.gamma = int(n_step), float(gamma)
         self.obs = np.zeros((self.capacity, obs_dim), np.float32)
         self.actions = np.zeros((self.capacity, act_dim), np.float32)
         self.env_rewards = np.zeros(self.capacity, np.float32)
         self.next_obs = np.zeros((self.capacity, obs_dim), np.float32)
         self.terminated = np.zeros(self.capacity, np.float32)
+        self.next_offset = np.ones(self.capacity, np.int64)
         self.pos = 0
         self.size = 0
         self._batch = {
@@ -45,21 +64,35 @@ class ReplayMemory:
         return self.size
 
     def add(
-        self, obs: np.ndarray, action: np.ndarray, env_reward: float, next_obs: np.ndarray, terminated: bool
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        env_reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        next_offset: int = 1,
     ) -> None:
-        """Store one transition; ``terminated`` only for true terminal states, never time limits."""
+        """Store one transition; ``terminated`` only for true terminal states, never time limits.
+        ``next_offset``: how many slots later the episode's next transition will be stored."""
         i = self.pos
         self.obs[i] = obs
         self.actions[i] = action
         self.env_rewards[i] = env_reward
         self.next_obs[i] = next_obs
         self.terminated[i] = terminated
+        self.next_offset[i] = next_offset
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
     def sample(self, reward_fn: RewardFunction) -> tuple[torch.Tensor, ...]:
-        """Uniform minibatch ``(obs, actions, rewards, next_obs, terminated)`` as float32 tensors."""
-        idx = self.rng.integers(0, self.size, size=self.batch_size)
+        """Uniform minibatch ``(obs, actions, rewards, next_obs, terminated)`` as float32 tensors;
+        with ``n_step`` > 1 a sixth tensor, the bootstrap discount gamma^m of each sample."""
+        return self.gather(self.rng.integers(0, self.size, size=self.batch_size), reward_fn)
+
+    def gather(self, idx: np.ndarray, reward_fn: RewardFunction) -> tuple[torch.Tensor, ...]:
+        """The minibatch ``sample`` returns, for the stored transitions ``idx`` (batch_size,)."""
+        if self.n_step > 1:
+            return self._gather_n_step(idx, reward_fn)
         b = self._batch
         for name, array in self._fields().items():
             np.take(array, idx, axis=0, out=b[name])
@@ -67,20 +100,62 @@ class ReplayMemory:
         t = self._tensors
         return t["obs"], t["actions"], t["reward"], t["next_obs"], t["terminated"]
 
+    def _gather_n_step(self, idx: np.ndarray, reward_fn: RewardFunction) -> tuple[torch.Tensor, ...]:
+        """n-step samples starting at ``idx``: follow each episode up to n - 1 successors."""
+        n = self.n_step
+        chain = np.empty((len(idx), n), np.int64)  # slot of step k of each window (repeated once it ends)
+        valid = np.ones((len(idx), n), np.bool_)
+        chain[:, 0] = idx
+        for k in range(1, n):
+            prev = chain[:, k - 1]
+            offset = self.next_offset[prev]
+            succ = (prev + offset) % self.capacity
+            age = (self.pos - 1 - prev) % self.capacity  # 0: the newest slot
+            valid[:, k] = (
+                valid[:, k - 1]
+                & (self.terminated[prev] == 0)
+                & (age >= offset)  # the successor has been stored
+                & (self.obs[succ] == self.next_obs[prev]).all(axis=1)  # and continues this episode
+            )
+            chain[:, k] = np.where(valid[:, k], succ, prev)
+        flat = chain.reshape(-1)
+        rewards = np.asarray(reward_fn(self.obs[flat], self.next_obs[flat], self.env_rewards[flat]), np.float32)
+        discounts = self.gamma ** np.arange(n)
+        returns = (rewards.reshape(len(idx), n) * valid * discounts).sum(axis=1)
+        last = chain[:, -1]
+        bootstrap_discount = self.gamma ** valid.sum(axis=1)
+        return tuple(
+            torch.from_numpy(np.asarray(array, np.float32))
+            for array in (
+                self.obs[idx],
+                self.actions[idx],
+                returns,
+                self.next_obs[last],
+                self.terminated[last],
+                bootstrap_discount,
+            )
+        )
+
     def state_arrays(self) -> dict[str, np.ndarray]:
         """The stored transitions and ring pointer, for a checkpoint's ``replay.npz``."""
         arrays = {name: array[: self.size] for name, array in self._fields().items()}
+        arrays["next_offset"] = self.next_offset[: self.size]
         arrays["pointer"] = np.array([self.pos, self.size], np.int64)
         return arrays
 
     def load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        """Restore what ``state_arrays`` produced; ``ValueError`` if shapes do not fit."""
+        """Restore what ``state_arrays`` produced; ``ValueError`` if shapes do not fit. A memory
+        saved without ``next_offset`` (before n-step returns) gets offsets of 1."""
         pos, size = (int(v) for v in arrays["pointer"])
         if not (0 <= size <= self.capacity and 0 <= pos < self.capacity):
             raise ValueError(f"replay pointer {pos}/{size} does not fit capacity {self.capacity}")
-        for name, array in self._fields().items():
-            saved = arrays[name]
+        fields = {**self._fields(), "next_offset": self.next_offset}
+        saved_arrays = {"next_offset": np.ones(size, np.int64), **arrays}
+        for name, array in fields.items():
+            saved = saved_arrays[name]
             if saved.shape != (size,) + array.shape[1:]:
                 raise ValueError(f"replay array {name!r} has shape {saved.shape}, expected {(size,) + array.shape[1:]}")
             array[:size] = saved
+        if (self.next_offset[:size] < 1).any():
+            raise ValueError("replay array 'next_offset' must hold offsets >= 1")
         self.pos, self.size = pos, size
