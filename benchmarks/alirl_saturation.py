@@ -1,7 +1,7 @@
 """The AL-IRL iterations' actor saturation against their Monte-Carlo steps, from ``--log`` files.
 
     shepherd-phys train al-irl --pure --demos DEMOS --out DIR --seed S --iterations 8 --log S.log.json
-    python benchmarks/alirl_saturation.py --out renders/readme/saturation_pure.png s0.log.json s1.log.json ...
+    python benchmarks/alirl_saturation.py --out renders/saturation_pure.png s0.log.json s1.log.json ...
 
 Each log is one run (named by its file name up to the first dot); each iteration is a point
 (``agents.evaluation.plots.plot_saturation``), filled where it herds. Also prints, over all

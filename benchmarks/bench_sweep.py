@@ -26,8 +26,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from agents.ray_runtime import init_ray
 from agents.sweeps.jobs import run_cell
-from agents.sweeps.ray_runtime import init_ray
 from agents.sweeps.sweep import SweepSpec, expand, run_sweep
 
 

@@ -1,4 +1,4 @@
-"""``agents.sweeps.ray_runtime``: the embedded Ray listens on loopback only, tasks' results and errors,
+"""``agents.ray_runtime``: the embedded Ray listens on loopback only, tasks' results and errors,
 an unreachable cluster fails fast, and no Ray process outlives its driver (SIGTERM, kill -9).
 
 The tests without a Ray in this process come first; then one embedded Ray for the rest of the
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.sweeps import ray_runtime
-from agents.sweeps.ray_runtime import init_ray, run_tasks
+from agents import ray_runtime
+from agents.ray_runtime import init_ray, run_tasks
 
 ray = pytest.importorskip("ray")
 ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # Ray's workers cannot import this test file
@@ -127,7 +127,7 @@ def test_sigterm_stops_the_drivers_ray(tmp_path):
         f"""
         import time
         from pathlib import Path
-        from agents.sweeps.ray_runtime import run_tasks
+        from agents.ray_runtime import run_tasks
 
         def nap(path):
             Path(path).write_text("")
@@ -156,7 +156,7 @@ def embedded():
         """
         import os, time
         import ray
-        from agents.sweeps.ray_runtime import init_ray
+        from agents.ray_runtime import init_ray
 
         def pid():
             return os.getpid()

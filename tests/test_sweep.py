@@ -8,8 +8,8 @@ import csv
 import pytest
 import ray
 
+from agents.ray_runtime import init_ray
 from agents.sweeps.jobs import CONTACT_COLUMNS, run_cell
-from agents.sweeps.ray_runtime import init_ray
 from agents.sweeps.sweep import (
     SweepSpec,
     aggregate,

@@ -133,6 +133,16 @@ def _t_checks(name: str, row: dict[str, Any]) -> list[tuple[str, bool, str]]:
     return checks
 
 
+def _steps_ratio_check(name: str, row: dict[str, Any], ratio: float, demo_steps: float) -> tuple[str, bool, str]:
+    """100 % success in every seed and IQM steps within ``ratio`` × the demonstrator's."""
+    bound = ratio * demo_steps
+    return (
+        f"{name}: 100 % success in every seed, IQM steps ≤ {ratio:.2f} × the demonstrator's ({bound:.1f})",
+        _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= bound,
+        f"{_successes(row)}, {_iqm(row)}",
+    )
+
+
 def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
     """Each target of the bar: (claim, met, measured), judged on the distribution over training seeds."""
     rows = _rows(results)
@@ -171,15 +181,7 @@ def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
         )
     if "al-irl" in rows:
         row = rows["al-irl"]
-        bound = tg["hybrid_steps_ratio"] * demo_steps
-        checks.append(
-            (
-                f"hybrid AL-IRL: 100 % success in every seed, IQM steps ≤ {tg['hybrid_steps_ratio']:.2f} × the "
-                f"demonstrator's ({bound:.1f})",
-                _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= bound,
-                f"{_successes(row)}, {_iqm(row)}",
-            )
-        )
+        checks.append(_steps_ratio_check("hybrid AL-IRL", row, tg["hybrid_steps_ratio"], demo_steps))
         poi = results["improvement"].get("al-irl over bc")
         if poi is not None:
             checks.append(
@@ -204,15 +206,7 @@ def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
         checks += _t_checks("hybrid", row)
     if "al-irl-pure" in rows:
         row = rows["al-irl-pure"]
-        bound = tg["pure_steps_ratio"] * demo_steps
-        checks.append(
-            (
-                f"pure AL-IRL: 100 % success in every seed, IQM steps ≤ {tg['pure_steps_ratio']:.2f} × the "
-                f"demonstrator's ({bound:.1f})",
-                _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= bound,
-                f"{_successes(row)}, {_iqm(row)}",
-            )
-        )
+        checks.append(_steps_ratio_check("pure AL-IRL", row, tg["pure_steps_ratio"], demo_steps))
         checks += _t_checks("pure", row)
     floors = [
         run["noise_floor"]["expert_vs_mc"] for run in rows.get("al-irl", {"runs": []})["runs"] if run.get("noise_floor")

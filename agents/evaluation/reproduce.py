@@ -1,7 +1,7 @@
 """``shepherd-phys reproduce``: the paper end to end, from demonstrations to Table III over training seeds.
 
 Stages: demonstrations (the demonstrator, 20 episodes from seed 0, or ``--demos``), then one task
-per (row, training seed), run on Ray (``agents.sweeps.ray_runtime``: an embedded loopback-only Ray
+per (row, training seed), run on Ray (``agents.ray_runtime``: an embedded loopback-only Ray
 by default, a cluster with ``--address``):
 
 - the exact rows, evaluated once: the demonstrator and the Strömbom heuristic;
@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 from agents.evaluation.results import assemble, write_results
 from agents.evaluation.rows import LONGEST_FIRST, ROW, ReproduceConfig, checkpoint_dir, row_config, task_seeds
+from agents.ray_runtime import run_tasks
 from shepherd_phys.builtin import BUILTIN_POLICIES
 from shepherd_phys.fileio import read_json, write_json_atomic
 
@@ -240,7 +241,6 @@ def reproduce(
     from tqdm.auto import tqdm
 
     from agents.data.demonstrations import Demonstrations
-    from agents.sweeps.ray_runtime import run_tasks
 
     start = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,7 @@ end the sweep writes ``results.csv`` (one row per cell and seed), ``summary.csv`
 per cell: success rate with a 95 % Wilson interval, mean steps with a 95 % t interval,
 mean contacts per kind) and ``plots/`` (success and steps against each varied field).
 
-Ray (``agents.sweeps.ray_runtime``): by default an embedded local Ray with one task per core,
+Ray (``agents.ray_runtime``): by default an embedded local Ray with one task per core,
 listening on 127.0.0.1 only. On a cluster (on a trusted network: by default Ray's servers let
 anyone who reaches them run code), start Ray on every machine (``ray start --head --port 6379``
 on one, ``ray start --address HEAD:6379`` on the others, each with this project's dependencies
@@ -44,8 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.ray_runtime import run_tasks
 from agents.sweeps.jobs import CONTACT_COLUMNS, get_job, run_cell
-from agents.sweeps.ray_runtime import run_tasks
 from shepherd_phys.fileio import atomic_path, read_json, write_json_atomic
 
 try:
