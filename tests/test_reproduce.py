@@ -192,7 +192,10 @@ def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_pa
     stamps = {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json")}
     assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
     assert {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json")} == stamps
-    assert json.loads((out / "results.json").read_text())["rows"] == results["rows"]
+    resumed = json.loads((out / "results.json").read_text())
+    assert resumed["rows"] == results["rows"] and results["resumed_tasks"] == 0
+    assert resumed["resumed_tasks"] == len(LEARNED) * QUICK.seeds + 2  # so its wall time is not judged
+    assert _met(resumed, "reproduce within") is False
     # a forged task file is not merged: it is rerun
     forged = out / "tasks" / "bc" / "seed0.json"
     data = json.loads(forged.read_text())

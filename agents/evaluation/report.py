@@ -216,11 +216,13 @@ def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
         checks.append((f"noise floor ≤ {tg['floor']:g} (median over seeds)", median <= tg["floor"], f"{median:.2f}"))
     seeds = len(results["training_seeds"])
     limit = 60 * tg["minutes_per_seed"] * seeds
+    resumed = results.get("resumed_tasks", 0)
     checks.append(
         (
             f"reproduce within {tg['minutes_per_seed']:g} minutes per training seed ({limit / 60:g} min for {seeds})",
-            results["wall_seconds"] <= limit,
-            f"{results['wall_seconds'] / 60:.1f} min on {results.get('workers')} worker(s)",
+            results["wall_seconds"] <= limit and resumed == 0,
+            f"{results['wall_seconds'] / 60:.1f} min on {results.get('workers')} worker(s)"
+            + (f", not judged: {resumed} tasks were finished by an earlier call" if resumed else ""),
         )
     )
     return checks

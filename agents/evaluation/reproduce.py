@@ -280,6 +280,7 @@ def reproduce(
         )
     report = assemble(out, job, demos, source, results, command, quick)
     report["wall_seconds"] = time.perf_counter() - start
+    report["resumed_tasks"] = len(tasks) - len(todo)  # finished by an earlier call: not in wall_seconds
     report["workers"] = cfg.workers or os.cpu_count()
     write_results(out, report)
     return report

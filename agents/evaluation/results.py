@@ -9,17 +9,20 @@ from __future__ import annotations
 
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from agents.data.demonstrations import Demonstrations
+from agents.data.demonstrations import summary as demo_summary
 from agents.evaluation import seed_stats
+from agents.evaluation.metrics import evaluate
+from agents.evaluation.plots import plot_bc_loss, plot_performance_profiles, plot_t_over_seeds, plot_trajectories
 from agents.evaluation.report import render_report
 from agents.evaluation.rows import ROWS, checkpoint_dir, demonstrator_label
+from agents.policies import load_policy
+from shepherd_phys.builtin import BUILTIN_POLICIES
 from shepherd_phys.fileio import atomic_path, write_json_atomic
-
-if TYPE_CHECKING:
-    from agents.data.demonstrations import Demonstrations
 
 IMPROVEMENTS = (("al-irl", "bc"), ("al-irl", "demonstrator"), ("al-irl-pure", "demonstrator"), ("ddpg", "ddpg-paper"))
 """The pairs (X, Y) whose probability of improvement P(X faster than Y) the report gives."""
@@ -44,8 +47,6 @@ def assemble(
     quick: bool,
 ) -> dict[str, Any]:
     """The results of a run whose every task has finished (``results``: (row, seed) -> task result)."""
-    from agents.data.demonstrations import summary as demo_summary
-
     cfg = job.cfg
     rows = []
     for row in ROWS:
@@ -110,8 +111,6 @@ def _figures(
 ) -> dict[str, str]:
     """Fig. 2 (BC loss, training seed 0), Fig. 3 (t over seeds), Fig. 4 (trajectories, seed 0), the
     performance profiles, and the reward maps the AL-IRL tasks drew."""
-    from agents.evaluation.plots import plot_bc_loss, plot_performance_profiles, plot_t_over_seeds, plot_trajectories
-
     figures: dict[str, str] = {}
 
     def rel(path: Path) -> str:
@@ -155,10 +154,6 @@ def _figures(
 
 def _first_episodes(out: Path, demos: Demonstrations, rows: dict[str, dict[str, Any]], cfg: Any) -> dict[str, Any]:
     """The first test episode of every row, training seed 0, replayed (episodes are exact replays)."""
-    from agents.evaluation.metrics import evaluate
-    from agents.policies import load_policy
-    from shepherd_phys.builtin import BUILTIN_POLICIES
-
     env_config = demos.env_config()
     firsts = {}
     for key, row in rows.items():
