@@ -234,7 +234,7 @@ def test_main_turns_expected_errors_into_one_line_but_lets_bugs_raise(capsys, mo
 def ddpg_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("ddpg") / "ck"
     assert (
-        main(["train", "ddpg", "--out", str(out), "--steps", "60", "--sheep", "3", "--max-steps", "20", "--seed", "2"])
+        main(["train", "ddpg", "--out", str(out), "--steps", "64", "--sheep", "3", "--max-steps", "20", "--seed", "2"])
         == 0
     )
     return out
@@ -258,8 +258,8 @@ def test_resume_refuses_flags_that_differ_from_the_checkpoint(ddpg_run, flags, n
 
 
 def test_resume_refuses_a_total_already_reached(ddpg_run, capsys):
-    assert main(["train", "ddpg", "--out", str(ddpg_run), "--steps", "60", "--resume"]) == 2
-    assert "already trained 60 steps" in _error_line(capsys)
+    assert main(["train", "ddpg", "--out", str(ddpg_run), "--steps", "64", "--resume"]) == 2
+    assert "already trained 64 steps" in _error_line(capsys)
 
 
 def test_resume_with_matching_or_no_flags_continues(ddpg_run, capsys, tmp_path):
@@ -270,6 +270,6 @@ def test_resume_with_matching_or_no_flags_continues(ddpg_run, capsys, tmp_path):
     copy = tmp_path / "ck"
     shutil.copytree(ddpg_run, copy)
     assert main(["train", "ddpg", "--out", str(copy), "--steps", "80", "--resume", "--sheep", "3", "--seed", "2"]) == 0
-    assert main(["train", "ddpg", "--out", str(copy), "--steps", "100", "--resume"]) == 0
+    assert main(["train", "ddpg", "--out", str(copy), "--steps", "104", "--resume"]) == 0  # 13 steps of 8 paddocks
     agent = DDPG.load(copy)
-    assert agent.global_step == 100 and agent.cfg.seed == 2 and agent.env_config.sheep.n_sheep == 3
+    assert agent.global_step == 104 and agent.cfg.seed == 2 and agent.env_config.sheep.n_sheep == 3

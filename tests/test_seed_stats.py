@@ -21,7 +21,12 @@ def test_mean_and_iqm_with_intervals():
     for point, low, high in stats.values():
         assert low <= point <= high
     assert seed_stats.aggregate([225.0]) == {"mean": [225.0, 225.0, 225.0], "iqm": [225.0, 225.0, 225.0]}
-    assert seed_stats.aggregate([2.0, 4.0]) == seed_stats.aggregate([2.0, 4.0])  # a fixed bootstrap seed
+    scores = [221.0, 230.5, 224.0, 250.0, 226.0]
+    first = seed_stats.aggregate(scores)
+    np.random.seed(123)  # whatever the global generator holds, the intervals are the same ...
+    state = np.random.get_state()
+    assert seed_stats.aggregate(scores) == first
+    assert np.array_equal(np.random.get_state()[1], state[1])  # ... and it is left as it was
 
 
 def test_probability_of_improvement_counts_pairs():

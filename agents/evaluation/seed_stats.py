@@ -41,16 +41,25 @@ def _scores(values: Sequence[float]) -> np.ndarray:
 
 
 def _bootstrap(scores: np.ndarray | list[np.ndarray], func: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(point, (2, n) interval) of ``func`` with a stratified bootstrap over runs, from a fixed seed."""
-    with warnings.catch_warnings():  # arch deprecates the RandomState that rliable hands it
-        warnings.simplefilter("ignore", FutureWarning)
-        points, intervals = library.get_interval_estimates(
-            {"x": scores},
-            func,
-            reps=BOOTSTRAP_REPS,
-            confidence_interval_size=CONFIDENCE,
-            random_state=np.random.RandomState(BOOTSTRAP_SEED),
-        )
+    """(point, (2, n) interval) of ``func`` with a stratified bootstrap over runs, from a fixed seed.
+
+    rliable's bootstrap draws its indices from numpy's global generator (``np.random.choice``),
+    whatever ``random_state`` it is given; so the global state is seeded here and put back after,
+    which makes every interval a function of the scores alone and leaves the caller's draws alone."""
+    saved = np.random.get_state()
+    np.random.seed(BOOTSTRAP_SEED)
+    try:
+        with warnings.catch_warnings():  # arch deprecates the RandomState that rliable hands it
+            warnings.simplefilter("ignore", FutureWarning)
+            points, intervals = library.get_interval_estimates(
+                {"x": scores},
+                func,
+                reps=BOOTSTRAP_REPS,
+                confidence_interval_size=CONFIDENCE,
+                random_state=np.random.RandomState(BOOTSTRAP_SEED),
+            )
+    finally:
+        np.random.set_state(saved)
     return np.asarray(points["x"], dtype=np.float64), np.asarray(intervals["x"], dtype=np.float64)
 
 
