@@ -147,14 +147,14 @@ def _run_ddpg(
     logger: Logger,
     progress: bool,
     steps: int | None = None,
-    resume: bool = False,
+    agent: DDPG | None = None,
 ) -> tuple[DDPG, dict[str, Any]]:
-    """Train until ``steps`` env steps in all (default ``cfg.total_steps``); with ``resume``, continue
-    the checkpoint in ``out`` (its own config and world). Checkpoints into ``out`` as it goes."""
-    from agents.checkpoint import has_checkpoint
+    """Train until ``steps`` env steps in all (default ``cfg.total_steps``), continuing ``agent`` (the
+    checkpoint in ``out``, loaded by the caller, with its own config and world) if given.
+    Checkpoints into ``out`` as it goes."""
     from agents.rl.ddpg import DDPG
 
-    agent = DDPG.load(out) if resume and has_checkpoint(out) else DDPG(env_config, cfg)
+    agent = DDPG(env_config, cfg) if agent is None else agent
     total = steps if steps is not None else agent.cfg.total_steps
     agent.learn(max(0, total - agent.global_step), progress=progress, checkpoint_dir=out, logger=logger)
     log = agent.log

@@ -278,7 +278,7 @@ def train_ddpg(args: argparse.Namespace) -> int:
         agent, env_config = None, env_config_from_args(fresh)
         cfg = ddpg.config()().with_seed(0 if args.seed is None else args.seed)
     with _train_logger(args) as logger:
-        result = ddpg.train(cfg, env_config, out, logger, progress=True, steps=args.steps, resume=agent is not None)
+        result = ddpg.train(cfg, env_config, out, logger, progress=True, steps=args.steps, agent=agent)
     print(f"ddpg: {result.summary['text']}; checkpoint {out}")
     return 0
 

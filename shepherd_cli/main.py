@@ -78,6 +78,12 @@ def _add_env_args(
     p.add_argument("--max-steps", type=count, default=None, help="episode step limit (default 1000)")
 
 
+def _add_log_dir(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--log-dir", default=None, metavar="DIR", help="learning curves (CSV + TensorBoard) here (default: OUT/logs)"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="shepherd-phys", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -121,9 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
         "validation-selected weights (default %(default)s)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--log-dir", default=None, metavar="DIR", help="learning curves (CSV + TensorBoard) here (default: OUT/logs)"
-    )
+    _add_log_dir(p)
     p.set_defaults(handler="shepherd_cli.commands:train_bc", out_kind="checkpoint")
 
     p = train.add_parser("ddpg", help="DDPG on the env's hand-designed reward")
@@ -136,9 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue from the checkpoint in --out, with its env and seed (differing flags are refused)",
     )
     _add_env_args(p, sheep_default=None, preset_default=None)
-    p.add_argument(
-        "--log-dir", default=None, metavar="DIR", help="learning curves (CSV + TensorBoard) here (default: OUT/logs)"
-    )
+    _add_log_dir(p)
     p.set_defaults(handler="shepherd_cli.commands:train_ddpg", out_kind="checkpoint")
 
     p = train.add_parser("al-irl", help="hybrid apprenticeship learning via IRL (Algorithm 1)")
@@ -175,9 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--log", default=None, metavar="PATH.json", help="write the per-iteration log here")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument(
-        "--log-dir", default=None, metavar="DIR", help="learning curves (CSV + TensorBoard) here (default: OUT/logs)"
-    )
+    _add_log_dir(p)
     p.set_defaults(handler="shepherd_cli.commands:train_al_irl", out_kind="checkpoint")
 
     p = sub.add_parser("evaluate", help="evaluate a policy on test episodes (Table III columns)")

@@ -133,14 +133,19 @@ def _t_checks(name: str, row: dict[str, Any]) -> list[tuple[str, bool, str]]:
     return checks
 
 
-def _steps_ratio_check(name: str, row: dict[str, Any], ratio: float, demo_steps: float) -> tuple[str, bool, str]:
-    """100 % success in every seed and IQM steps within ``ratio`` × the demonstrator's."""
-    bound = ratio * demo_steps
+def _steps_check(name: str, row: dict[str, Any], bound: float, bound_text: str | None = None) -> tuple[str, bool, str]:
+    """100 % success in every seed and IQM steps ≤ ``bound`` (named ``bound_text``, default the number)."""
     return (
-        f"{name}: 100 % success in every seed, IQM steps ≤ {ratio:.2f} × the demonstrator's ({bound:.1f})",
+        f"{name}: 100 % success in every seed, IQM steps ≤ {bound_text or f'{bound:g}'}",
         _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= bound,
         f"{_successes(row)}, {_iqm(row)}",
     )
+
+
+def _steps_ratio_check(name: str, row: dict[str, Any], ratio: float, demo_steps: float) -> tuple[str, bool, str]:
+    """100 % success in every seed and IQM steps within ``ratio`` × the demonstrator's."""
+    bound = ratio * demo_steps
+    return _steps_check(name, row, bound, f"{ratio:.2f} × the demonstrator's ({bound:.1f})")
 
 
 def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
@@ -162,23 +167,9 @@ def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
         )
     ]
     if "bc-library" in rows:
-        row = rows["bc-library"]
-        checks.append(
-            (
-                f"library BC: 100 % success in every seed, IQM steps ≤ {tg['bc_library_steps']:g}",
-                _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= tg["bc_library_steps"],
-                f"{_successes(row)}, {_iqm(row)}",
-            )
-        )
+        checks.append(_steps_check("library BC", rows["bc-library"], tg["bc_library_steps"]))
     if "ddpg" in rows:
-        row = rows["ddpg"]
-        checks.append(
-            (
-                f"DDPG (env reward): 100 % success in every seed, IQM steps ≤ {tg['ddpg_steps']:g}",
-                _every_seed_succeeds(row) and row["stats"]["mean_steps"]["iqm"][0] <= tg["ddpg_steps"],
-                f"{_successes(row)}, {_iqm(row)}",
-            )
-        )
+        checks.append(_steps_check("DDPG (env reward)", rows["ddpg"], tg["ddpg_steps"]))
     if "al-irl" in rows:
         row = rows["al-irl"]
         checks.append(_steps_ratio_check("hybrid AL-IRL", row, tg["hybrid_steps_ratio"], demo_steps))

@@ -33,7 +33,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from agents.evaluation.results import assemble, write_results
-from agents.evaluation.rows import LONGEST_FIRST, ROW, ReproduceConfig, checkpoint_dir, row_config, task_seeds
+from agents.evaluation.rows import (
+    LONGEST_FIRST,
+    ROW,
+    ReproduceConfig,
+    checkpoint_dir,
+    exact_policy,
+    row_config,
+    task_seeds,
+)
 from agents.ray_runtime import run_tasks
 from shepherd_phys.builtin import BUILTIN_POLICIES
 from shepherd_phys.fileio import read_json, write_json_atomic
@@ -88,39 +96,36 @@ def run_task(key: str, seed: int, job: JobInput) -> dict[str, Any]:
     return {"row": key, "seed": seed, **result, "seconds": time.perf_counter() - t0}
 
 
-def _video(job: JobInput, key: str, seed: int) -> Path | None:
-    """Training seed 0 (and exact rows) record the first test episode."""
-    return job.out / "videos" / f"{key}.mp4" if seed == 0 else None
+def _test(job: JobInput, key: str, seed: int, policy: Any, env_config: Any) -> dict[str, Any]:
+    """``policy`` on the test seeds: its summary, and for training seed 0 (and exact rows) a video of
+    the first test episode."""
+    from agents.evaluation.metrics import evaluate
+
+    video = job.out / "videos" / f"{key}.mp4" if seed == 0 else None
+    test = evaluate(
+        policy, env_config, episodes=job.cfg.test_episodes, seed=job.cfg.test_seed, progress=False, video=video
+    )
+    return {"test": test.summary(), "video": _relative(job, video)}
 
 
 def _exact_task(key: str, job: JobInput) -> dict[str, Any]:
     """The demonstrator (replayed, or its recorded episodes) or the Strömbom heuristic on the test seeds."""
     from agents.data.demonstrations import Demonstrations
-    from agents.evaluation.metrics import EvalResult, evaluate
+    from agents.evaluation.metrics import EvalResult
     from agents.policies import load_policy
 
     demos = Demonstrations.load(job.demos_path)
     env_config = demos.env_config()
-    name = demos.policy_name if key == "demonstrator" else "strombom"
+    name = exact_policy(key, demos.policy_name)
     if name not in BUILTIN_POLICIES:  # a person: their own episodes are the row
         return {"test": EvalResult(name, demos.episodes()).summary(), "video": None}
-    video = _video(job, key, 0)
-    test = evaluate(
-        load_policy(name, env_config),
-        env_config,
-        episodes=job.cfg.test_episodes,
-        seed=job.cfg.test_seed,
-        progress=False,
-        video=video,
-    )
-    return {"test": test.summary(), "video": _relative(job, video)}
+    return _test(job, key, 0, load_policy(name, env_config), env_config)
 
 
 def _learned_task(key: str, seed: int, job: JobInput) -> dict[str, Any]:
     """Train row ``key`` with training seed ``seed`` through the registry, afresh, then test it."""
     from agents.checkpoint import remove_checkpoint
     from agents.data.demonstrations import Demonstrations
-    from agents.evaluation.metrics import evaluate
     from agents.logger import RunLogger
     from agents.registry import algorithm
 
@@ -133,16 +138,7 @@ def _learned_task(key: str, seed: int, job: JobInput) -> dict[str, Any]:
     shutil.rmtree(logs, ignore_errors=True)
     with RunLogger(logs) as logger:
         trained = entry.train(cfg, demos if entry.needs_demos else env_config, ckpt, logger)
-    video = _video(job, key, seed)
-    test = evaluate(
-        trained.policy(),
-        env_config,
-        episodes=job.cfg.test_episodes,
-        seed=job.cfg.test_seed,
-        progress=False,
-        video=video,
-    )
-    out = {"config": cfg.to_dict(), "training": trained.summary, "test": test.summary(), "video": _relative(job, video)}
+    out = {"config": cfg.to_dict(), "training": trained.summary, **_test(job, key, seed, trained.policy(), env_config)}
     if entry.kind == "al-irl":
         out.update(_al_irl_extras(job, key, seed, demos, trained.native, cfg))
     return out

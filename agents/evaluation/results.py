@@ -19,7 +19,7 @@ from agents.evaluation import seed_stats
 from agents.evaluation.metrics import evaluate
 from agents.evaluation.plots import plot_bc_loss, plot_performance_profiles, plot_t_over_seeds, plot_trajectories
 from agents.evaluation.report import render_report
-from agents.evaluation.rows import ROWS, checkpoint_dir, demonstrator_label
+from agents.evaluation.rows import ROW, ROWS, checkpoint_dir, demonstrator_label, exact_policy
 from agents.policies import load_policy
 from shepherd_phys.builtin import BUILTIN_POLICIES
 from shepherd_phys.fileio import atomic_path, write_json_atomic
@@ -34,7 +34,7 @@ def _row_label(key: str, demos: Demonstrations) -> str:
     if key == "demonstrator":
         label = demonstrator_label(demos.policy_name)
         return label if demos.policy_name != "human" else f"{label}: its {demos.n_episodes} demonstration episodes"
-    return next(row.label for row in ROWS if row.key == key)
+    return ROW[key].label
 
 
 def assemble(
@@ -158,7 +158,7 @@ def _first_episodes(out: Path, demos: Demonstrations, rows: dict[str, dict[str, 
     firsts = {}
     for key, row in rows.items():
         if row["exact"]:
-            name = demos.policy_name if key == "demonstrator" else "strombom"
+            name = exact_policy(key, demos.policy_name)
             if name not in BUILTIN_POLICIES:
                 continue
             spec = name

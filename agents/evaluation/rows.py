@@ -42,8 +42,6 @@ ROWS: tuple[Row, ...] = (
 """Table III's rows, in table order."""
 ROW = {row.key: row for row in ROWS}
 LEARNED = tuple(row.key for row in ROWS if row.kind is not None)
-CHECKPOINT_NAMES = LEARNED
-"""The checkpoint folders a run writes under ``OUT/checkpoints/`` (one ``seedS`` folder per training seed)."""
 LONGEST_FIRST = ("al-irl-pure", "al-irl", "ddpg", "ddpg-paper", "bc-library", "bc", "demonstrator", "strombom")
 """The order tasks are handed to the workers (longest first keeps both cores busy to the end)."""
 
@@ -123,6 +121,12 @@ def row_config(key: str, cfg: ReproduceConfig) -> Any:
     if key == "al-irl-pure":
         return ALIRLConfig.pure(**cfg.al_irl_pure)
     raise ValueError(f"no learned row {key!r}; learned rows: {', '.join(LEARNED)}")
+
+
+def exact_policy(key: str, demos_policy: str) -> str:
+    """The policy exact row ``key`` replays: the demonstrations' own for the demonstrator (a built-in
+    policy's name, or ``human``: then its recorded episodes are the row), else the Strömbom heuristic."""
+    return demos_policy if key == "demonstrator" else "strombom"
 
 
 def demonstrator_label(policy_name: str) -> str:
