@@ -15,6 +15,10 @@ directories left by processes that died. The directory belongs to the checkpoint
 files in it are dropped by the next save. A symbolic link to a directory is followed (the
 checkpoint goes into its target, the link stays).
 
+The world: ``env_config`` is the trained-in world as ``ShepherdConfig.to_dict`` holds it, every leaf
+(so every ``--set`` of the run) and the preset; a field missing from an older checkpoint, written
+before the field existed, takes its preset's default (``shepherd_phys.settings.stored_config``).
+
 Validation: the kind is the caller's to name (``agents.registry`` knows which kinds exist; this
 module imports nothing of it) and must be a plain name; ``validate_meta`` checks the
 metadata (the ``env_config`` and ``network`` blocks, network and replay sizes within the
@@ -38,6 +42,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from shepherd_phys.config import ShepherdConfig
 from shepherd_phys.fileio import (
     MAX_NPZ_BYTES,
     check_writable_folder,
@@ -49,6 +54,7 @@ from shepherd_phys.fileio import (
     temp_prefix,
     write_json_atomic,
 )
+from shepherd_phys.settings import stored_config
 
 FORMAT = "shepherd-phys-checkpoint"
 VERSION = 1
@@ -180,14 +186,13 @@ class Checkpoint:
     header_path: Path = Path("checkpoint.json")
     """The ``checkpoint.json`` it was read from (named in errors)."""
 
-    def env_config(self) -> Any:
-        """The stored ``ShepherdConfig``; ``ValueError`` naming the file if it is not a valid one."""
-        from shepherd_phys.config import ShepherdConfig
-
+    def env_config(self) -> ShepherdConfig:
+        """The world it was trained in, fields it lacks taken from its preset's defaults; ``ValueError``
+        naming the file if it is not a valid one."""
         if self.meta.get("env_config") is None:
             raise ValueError(f"{self.header_path}: no env_config (trained on a custom env)")
         try:
-            return ShepherdConfig.from_dict(self.meta["env_config"])
+            return stored_config(self.meta["env_config"])
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise ValueError(f"{self.header_path}: invalid env_config ({exc})") from exc
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -21,21 +22,72 @@ if TYPE_CHECKING:
 
 MINARI_PREFIX = "minari:"
 """A ``--demos`` value naming a local Minari dataset instead of a file: ``minari:DATASET_ID``."""
+WORLD_FLAGS = {
+    "sheep": ("--sheep", "n_sheep"),
+    "preset": ("--preset", "preset"),
+    "max_steps": ("--max-steps", "max_steps"),
+    "dogs": ("--dogs", "n_dogs"),
+}
+"""The dedicated world flags: argparse name -> (flag, the world setting it gives)."""
 
 
 # -- shared ---------------------------------------------------------------------------------------
 
 
-def env_config_from_args(args: argparse.Namespace) -> ShepherdConfig:
-    """The env config the common ``--sheep/--preset/--max-steps`` (and ``simulate --dogs``) flags ask for."""
-    from shepherd_phys.config import make_config
+def world_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The world settings a command's flags give: its ``--set`` items and the dedicated flags
+    (``--sheep``, ``--preset``, ``--max-steps``, ``--dogs``) it was given; a flag that contradicts a
+    ``--set`` of the same field is refused (``shepherd_phys.settings``)."""
+    from shepherd_phys.settings import merge_flags, parse_settings
 
-    overrides = {"n_sheep": args.sheep}
-    if args.max_steps is not None:
-        overrides["max_steps"] = args.max_steps
-    if getattr(args, "dogs", 1) != 1:
-        overrides["n_dogs"] = args.dogs
-    return make_config(args.preset, **overrides)
+    flags = {
+        flag: (field, getattr(args, dest))
+        for dest, (flag, field) in WORLD_FLAGS.items()
+        if getattr(args, dest, None) is not None
+    }
+    return merge_flags(parse_settings(getattr(args, "set", [])), flags)
+
+
+def env_config_from_args(args: argparse.Namespace) -> ShepherdConfig:
+    """The world the flags ask for, from preset ``open`` with 10 sheep unless they say otherwise."""
+    from shepherd_phys.settings import world_config
+
+    return world_config(world_settings(args))
+
+
+def as_given(args: argparse.Namespace, name: str, value: Any) -> str:
+    """World setting ``name`` as the command line gave it: ``--sheep 4`` or ``--set elasticity=0.05``."""
+    from shepherd_phys.settings import show
+
+    for dest, (flag, field) in WORLD_FLAGS.items():
+        if field == name and getattr(args, dest, None) is not None:
+            return f"{flag} {show(value)}"
+    return f"--set {name}={show(value)}"
+
+
+def world_changes(args: argparse.Namespace, reference: ShepherdConfig, asked: ShepherdConfig, label: str) -> str:
+    """The fields in which ``asked`` differs from ``reference``, one clause each, as given with the
+    reference's value named by ``label`` (``--set elasticity=0.05 (checkpoint: 0.0)``); "" if none."""
+    from shepherd_phys.settings import show, world_diff
+
+    return ", ".join(
+        f"{as_given(args, name, new)} ({label}: {show(old)})" for name, old, new in world_diff(reference, asked)
+    )
+
+
+def check_demos_world(args: argparse.Namespace, settings: dict[str, Any], demonstrations: Demonstrations) -> None:
+    """Refuse world settings the demonstrations were not recorded with: BC, AL-IRL and reproduce
+    learn and test in the world of their demonstrations."""
+    from shepherd_phys.settings import world_config
+
+    recorded = demonstrations.env_config()
+    changes = world_changes(args, recorded, world_config(settings, base=recorded), "demonstrations")
+    if changes:
+        command = " ".join(filter(None, (args.command, getattr(args, "algo", None))))
+        raise ValueError(
+            f"{args.demos} was recorded in another world: {changes}; {command} learns in its demonstrations' "
+            "world, so record them with these settings (shepherd-phys demos --set ...) or drop them"
+        )
 
 
 def load_demonstrations(source: str) -> Demonstrations:
@@ -86,7 +138,7 @@ def simulate(args: argparse.Namespace) -> int:
         )
     summary = summarise(episodes)
     if args.json:
-        print(json.dumps({"policy": args.policy, "n_sheep": args.sheep, **summary}))
+        print(json.dumps({"policy": args.policy, "n_sheep": config.sheep.n_sheep, **summary}))
     else:
         print(format_summary(summary, args.policy))
     return 0
@@ -140,7 +192,7 @@ def demos(args: argparse.Namespace) -> int:
     from agents.policies import load_policy
 
     env_config = env_config_from_args(args)
-    if args.minari:  # refuse an existing dataset before recording, not after
+    if args.minari is not None:  # refuse an existing dataset before recording, not after
         from agents.data.minari_data import check_new_dataset
 
         check_new_dataset(args.minari)
@@ -149,7 +201,7 @@ def demos(args: argparse.Namespace) -> int:
         env_config, policy, n_episodes=args.episodes, seed=args.seed, progress=not getattr(args, "no_progress", False)
     )
     demonstrations.save(args.out)
-    if args.minari:
+    if args.minari is not None:
         from agents.data.minari_data import export_minari
 
         export_minari(demonstrations, args.minari)
@@ -164,20 +216,23 @@ def demos(args: argparse.Namespace) -> int:
 
 def teleop(args: argparse.Namespace) -> int:
     """``shepherd-phys teleop --episodes 20 --seed 0 --out demos/human.npz [--sheep 10] [--dogs 1]
-    [--hz 10] [--max-steps 1000] [--preset open] [--overwrite]``."""
+    [--hz 10] [--max-steps 1000] [--preset open] [--set FIELD=VALUE ...] [--overwrite]``."""
     from agents.data.teleop import TeleopConfig, run_teleop
 
+    world = env_config_from_args(args)  # checks every setting before the window opens
+    dedicated = {field for _, field in WORLD_FLAGS.values()}
     return run_teleop(
         TeleopConfig(
             out=Path(args.out),
             episodes=args.episodes,
             seed=args.seed,
-            preset=getattr(args, "preset", "open"),
-            n_sheep=args.sheep,
-            n_dogs=args.dogs,
-            max_steps=args.max_steps,
+            preset=world.preset,
+            n_sheep=world.sheep.n_sheep,
+            n_dogs=world.dog.n_dogs,
+            max_steps=world.task.max_steps,
             hz=args.hz,
             overwrite=args.overwrite,
+            settings={k: v for k, v in world_settings(args).items() if k not in dedicated},
         )
     )
 
@@ -206,15 +261,17 @@ def _train_logger(args: argparse.Namespace) -> Any:
 
 def train_bc(args: argparse.Namespace) -> int:
     """``shepherd-phys train bc --demos SOURCE --out DIR [--variant paper|library] [--epochs N] [--lr LR]
-    [--seed S] [--log-dir DIR]``."""
+    [--seed S] [--log-dir DIR] [--set FIELD=VALUE ...]``."""
     from agents.registry import algorithm
 
+    settings = world_settings(args)  # refused before the demonstrations are read
     bc = algorithm("bc")
     given = {name: getattr(args, name, None) for name in ("epochs", "lr")}
     given = {name: value for name, value in given.items() if value is not None}
     config = bc.config()
     cfg = config.library(**given) if getattr(args, "variant", "paper") == "library" else config(**given)
     demonstrations = load_demonstrations(args.demos)
+    check_demos_world(args, settings, demonstrations)
     with _train_logger(args) as logger:
         result = bc.train(
             cfg.with_seed(args.seed), demonstrations, args.out, logger, progress=not getattr(args, "no_progress", False)
@@ -223,18 +280,14 @@ def train_bc(args: argparse.Namespace) -> int:
     return 0
 
 
-def resume_conflicts(args: argparse.Namespace, agent: DDPG) -> list[str]:
-    """The env and seed flags given with ``--resume`` that differ from the checkpoint's settings."""
-    from shepherd_phys.config import make_config
+def resume_conflicts(args: argparse.Namespace, settings: dict[str, Any], agent: DDPG) -> list[str]:
+    """The world settings (``world_settings(args)``) and the seed given with ``--resume`` that differ
+    from the checkpoint's."""
+    from shepherd_phys.settings import world_config
 
     env = agent.env_config
-    conflicts = []
-    if args.sheep is not None and args.sheep != env.sheep.n_sheep:
-        conflicts.append(f"--sheep {args.sheep} (checkpoint: {env.sheep.n_sheep})")
-    if args.max_steps is not None and args.max_steps != env.task.max_steps:
-        conflicts.append(f"--max-steps {args.max_steps} (checkpoint: {env.task.max_steps})")
-    if args.preset is not None and make_config(args.preset).task.obstacles != env.task.obstacles:
-        conflicts.append(f"--preset {args.preset} (checkpoint: {env.preset})")
+    changes = world_changes(args, env, world_config(settings, base=env), "checkpoint")
+    conflicts = [changes] if changes else []
     if args.seed is not None and args.seed != agent.cfg.seed:
         conflicts.append(f"--seed {args.seed} (checkpoint: {agent.cfg.seed})")
     return conflicts
@@ -246,17 +299,19 @@ def train_ddpg(args: argparse.Namespace) -> int:
     ``--steps`` is the total including resumed steps. With ``--resume`` the checkpoint's env and
     seed apply: a flag that differs from them is refused, and so is a ``--steps`` the checkpoint
     has already reached. Flags left as ``None`` take the defaults (10 sheep, ``open``, seed 0)
-    for a new run.
+    for a new run; ``--set`` gives any other world setting.
     """
     from agents.checkpoint import has_checkpoint
     from agents.registry import algorithm
+    from shepherd_phys.settings import world_config
 
+    settings = world_settings(args)
     ddpg = algorithm("ddpg")
     out = Path(args.out)
     refuse_existing(out, args.resume)
     if args.resume and has_checkpoint(out):
         agent = ddpg.load(out)
-        conflicts = resume_conflicts(args, agent)
+        conflicts = resume_conflicts(args, settings, agent)
         if conflicts:
             raise ValueError(
                 f"--resume continues {out} with its own settings; these flags differ: "
@@ -272,10 +327,7 @@ def train_ddpg(args: argparse.Namespace) -> int:
     else:
         if args.resume:
             print(f"no checkpoint in {out} yet: starting a new run")
-        fresh = argparse.Namespace(
-            sheep=10 if args.sheep is None else args.sheep, preset=args.preset or "open", max_steps=args.max_steps
-        )
-        agent, env_config = None, env_config_from_args(fresh)
+        agent, env_config = None, world_config(settings)
         cfg = ddpg.config()().with_seed(0 if args.seed is None else args.seed)
     with _train_logger(args) as logger:
         result = ddpg.train(cfg, env_config, out, logger, progress=True, steps=args.steps, agent=agent)
@@ -286,12 +338,13 @@ def train_ddpg(args: argparse.Namespace) -> int:
 def train_al_irl(args: argparse.Namespace) -> int:
     """``shepherd-phys train al-irl --demos SOURCE --out DIR [--seed S] [--resume] [--pure] [--bc DIR]
     [--iterations N] [--ddpg-steps N] [--mc-episodes N] [--pre-activation-weight LAMBDA] [--background-radius R]
-    [--no-background-feature] [--log PATH.json] [--log-dir DIR]``."""
+    [--no-background-feature] [--log PATH.json] [--log-dir DIR] [--set FIELD=VALUE ...]``."""
     import dataclasses
 
     from agents.bc import load_bc_actor_state
     from agents.registry import algorithm
 
+    settings = world_settings(args)  # refused before the demonstrations are read
     al_irl = algorithm("al-irl")
     out = Path(args.out)
     refuse_existing(out, getattr(args, "resume", False))
@@ -313,6 +366,7 @@ def train_al_irl(args: argparse.Namespace) -> int:
     bc_dir = getattr(args, "bc", None)
     bc_actor = load_bc_actor_state(bc_dir) if bc_dir and cfg.bc_init else None
     demonstrations = load_demonstrations(args.demos)
+    check_demos_world(args, settings, demonstrations)
     with _train_logger(args) as logger:
         result = al_irl.train(
             cfg,
@@ -330,13 +384,38 @@ def train_al_irl(args: argparse.Namespace) -> int:
 # -- evaluation -----------------------------------------------------------------------------------
 
 
+def trained_world(spec: str) -> ShepherdConfig | None:
+    """The world the checkpoint of a ``KIND:DIR`` policy spec was trained in; None for a built-in policy."""
+    from agents.checkpoint import load_checkpoint
+    from agents.policies import parse_spec
+
+    kind, directory = parse_spec(spec)
+    if directory is None:
+        return None
+    if not directory.is_dir():
+        raise ValueError(f"{directory}: no such checkpoint directory")
+    return load_checkpoint(directory, expected_kind=kind).env_config()
+
+
 def evaluate(args: argparse.Namespace) -> int:
-    """``shepherd-phys evaluate``: print Table III's columns for one policy (or one JSON object)."""
+    """``shepherd-phys evaluate``: print Table III's columns for one policy (or one JSON object).
+
+    A checkpoint is evaluated in the world it was trained in, changed by the world flags given
+    (``--preset`` swaps only the obstacles); a world that differs from it is named in a warning."""
     from agents.evaluation.metrics import TABLE_HEADER
     from agents.evaluation.metrics import evaluate as run_evaluation
-    from agents.policies import load_policy, policy_env_config
+    from agents.policies import load_policy
+    from shepherd_phys.settings import world_config
 
-    env_config = policy_env_config(args.policy, preset=args.preset, n_sheep=args.sheep, max_steps=args.max_steps)
+    settings = world_settings(args)
+    trained = trained_world(args.policy)
+    env_config = world_config(settings, base=trained)
+    changes = "" if trained is None else world_changes(args, trained, env_config, "trained")
+    if changes:
+        print(
+            f"shepherd-phys evaluate: warning: {args.policy} was trained in another world; evaluating with {changes}",
+            file=sys.stderr,
+        )
     policy = load_policy(args.policy, env_config)
     result = run_evaluation(
         policy,
@@ -361,7 +440,8 @@ def evaluate(args: argparse.Namespace) -> int:
 
 def reproduce(args: argparse.Namespace) -> int:
     """``shepherd-phys reproduce [--out renders/reproduce] [--quick] [--seeds K] [--workers N]
-    [--address HEAD:PORT] [--demos SOURCE]``."""
+    [--address HEAD:PORT] [--demos SOURCE] [--set FIELD=VALUE ...]``: every row learns and is tested
+    in the world of the demonstrations, recorded with the ``--set`` settings (or checked against them)."""
     import dataclasses
 
     from agents.checkpoint import check_checkpoint_dir
@@ -369,11 +449,14 @@ def reproduce(args: argparse.Namespace) -> int:
     from agents.evaluation.reproduce import reproduce as run_reproduce
     from agents.evaluation.rows import LEARNED, QUICK, ReproduceConfig, checkpoint_dir
     from agents.evaluation.seed_stats import format_interval
+    from shepherd_phys.settings import world_config
 
     out = Path(args.out)
+    settings = world_settings(args)
     cfg = QUICK if args.quick else ReproduceConfig()
     cfg = dataclasses.replace(
         cfg,
+        world=settings,
         **{k: v for k, v in (("seeds", args.seeds), ("workers", args.workers)) if v is not None},
     )
     for key in LEARNED:  # before any task runs, not when the first checkpoint is saved
@@ -386,12 +469,18 @@ def reproduce(args: argparse.Namespace) -> int:
             *(["--quick"] if args.quick else []),
             *([f"--seeds {args.seeds}"] if args.seeds else []),
             *([f"--demos {args.demos}"] if args.demos else []),
+            *(f"--set {shlex.quote(item)}" for item in args.set),
         ]
     )
     demos_path = Path(args.demos) if args.demos else None
-    if args.demos and args.demos.startswith(MINARI_PREFIX):  # the tasks read one .npz: copy the dataset into the run
-        demos_path = out / "demos.npz"
-        load_demonstrations(args.demos).save(demos_path)
+    if args.demos:
+        demonstrations = load_demonstrations(args.demos)
+        check_demos_world(args, settings, demonstrations)
+        if args.demos.startswith(MINARI_PREFIX):  # the tasks read one .npz: copy the dataset into the run
+            demos_path = out / "demos.npz"
+            demonstrations.save(demos_path)
+    else:
+        world_config(settings)  # refused now, not once the demonstrations are being recorded
     results = run_reproduce(
         out,
         cfg,

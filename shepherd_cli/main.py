@@ -1,9 +1,10 @@
 """The ``shepherd-phys`` command line: simulate, record demonstrations, train, evaluate, reproduce.
 
 Every subcommand's implementation is imported only when it runs, so ``simulate`` never
-pays for importing torch. Numbers are checked by the argument types below and output paths
-by ``preflight`` before any work starts; every bad input ends in one line on stderr and
-exit code 2.
+pays for importing torch. Numbers are checked by the argument types below, output paths
+by ``preflight`` and world settings (``--set FIELD=VALUE``, ``shepherd_phys.settings``) by the
+config as a command builds its world, all before any work starts; every bad input ends in one
+line on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -70,12 +71,24 @@ def non_negative_float(text: str) -> float:
     return _finite(text, 0.0, strict=False)
 
 
-def _add_env_args(
-    p: argparse.ArgumentParser, sheep_default: int | None = 10, preset_default: str | None = "open"
-) -> None:
-    p.add_argument("--sheep", type=count, default=sheep_default, help="number of sheep N (default 10)")
-    p.add_argument("--preset", default=preset_default, help="world preset: open | gate (default open)")
-    p.add_argument("--max-steps", type=count, default=None, help="episode step limit (default 1000)")
+def _add_set_arg(p: argparse.ArgumentParser, note: str = "a flag naming the same field must agree with it") -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="any world setting, named as sweep names it (elasticity=0.05, dog_speed=1.2, contacts=false); "
+        f"repeatable; {note}",
+    )
+
+
+def _add_env_args(p: argparse.ArgumentParser, default: str = "{}") -> None:
+    """``--sheep``, ``--preset``, ``--max-steps`` and ``--set``. The flags stay ``None`` when not given, so
+    a ``--set`` of the same field or a checkpoint's world applies; ``default`` words their defaults."""
+    p.add_argument("--sheep", type=count, default=None, help=f"number of sheep N (default {default.format(10)})")
+    p.add_argument("--preset", default=None, help=f"world preset: open | gate (default {default.format('open')})")
+    p.add_argument("--max-steps", type=count, default=None, help=f"episode step limit (default {default.format(1000)})")
+    _add_set_arg(p)
 
 
 def _add_log_dir(p: argparse.ArgumentParser) -> None:
@@ -91,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run episodes of a policy and print a summary")
     p.add_argument("--policy", default="strombom", help="planner | strombom | multi | random (default %(default)s)")
     _add_env_args(p)
-    p.add_argument("--dogs", type=count, default=1, help="number of dogs (policies multi and random; default 1)")
+    p.add_argument("--dogs", type=count, default=None, help="number of dogs (policies multi and random; default 1)")
     p.add_argument("--episodes", type=count, default=20, help="number of episodes (default %(default)s)")
     p.add_argument("--seed", type=seed, default=1000, help="seed of the first episode (default %(default)s)")
     p.add_argument("--video", default=None, help="record the first episode to this MP4 file")
@@ -128,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_log_dir(p)
+    _add_set_arg(p, "it trains in the demonstrations' world, so they must have been recorded with it")
     p.set_defaults(handler="shepherd_cli.commands:train_bc", out_kind="checkpoint")
 
     p = train.add_parser("ddpg", help="DDPG on the env's hand-designed reward")
@@ -139,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="continue from the checkpoint in --out, with its env and seed (differing flags are refused)",
     )
-    _add_env_args(p, sheep_default=None, preset_default=None)
+    _add_env_args(p, default="{}; with --resume: the checkpoint's")
     _add_log_dir(p)
     p.set_defaults(handler="shepherd_cli.commands:train_ddpg", out_kind="checkpoint")
 
@@ -178,6 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", default=None, metavar="PATH.json", help="write the per-iteration log here")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     _add_log_dir(p)
+    _add_set_arg(p, "it trains in the demonstrations' world, so they must have been recorded with it")
     p.set_defaults(handler="shepherd_cli.commands:train_al_irl", out_kind="checkpoint")
 
     p = sub.add_parser("evaluate", help="evaluate a policy on test episodes (Table III columns)")
@@ -188,11 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=seed, default=5000)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--video", default=None, help="record the first episode to this MP4 file")
-    p.add_argument("--sheep", type=count, default=None, help="number of sheep N (default: the checkpoint's, else 10)")
-    p.add_argument("--preset", default=None, help="world preset open | gate (default: the checkpoint's, else open)")
-    p.add_argument(
-        "--max-steps", type=count, default=None, help="episode step limit (default: the checkpoint's, else 1000)"
-    )
+    _add_env_args(p, default="the checkpoint's, else {}")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(handler="shepherd_cli.commands:evaluate")
 
@@ -214,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--demos", default=None, help="use these demonstrations, .npz or minari:DATASET_ID (e.g. human ones)"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _add_set_arg(p, "the world the demonstrations are recorded in (with --demos: must be theirs)")
     p.set_defaults(handler="shepherd_cli.commands:reproduce", out_kind="folder")
 
     p = sub.add_parser("sweep", help="run a grid of experiments on Ray into one table and plots")
@@ -238,15 +250,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="seed of the first episode; a file that holds it continues at its next unused seed",
     )
     p.add_argument("--out", required=True, help="demonstrations .npz (extended if it exists)")
-    p.add_argument("--sheep", type=count, default=10)
     p.add_argument(
-        "--dogs", type=count, default=1, help="number of dogs: you steer dog 0, the others follow multi (default 1)"
+        "--dogs", type=count, default=None, help="number of dogs: you steer dog 0, the others follow multi (default 1)"
     )
     p.add_argument(
         "--hz", type=positive_float, default=10.0, help="env steps per second, 0.1 to 100 (default %(default)s)"
     )
-    p.add_argument("--max-steps", type=count, default=1000)
-    p.add_argument("--preset", default="open", help="world preset: open | gate (default %(default)s)")
+    _add_env_args(p)
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
     p.set_defaults(handler="shepherd_cli.commands:teleop", out_kind="npz")
     return parser

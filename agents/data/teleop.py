@@ -81,6 +81,8 @@ class TeleopConfig:
     """Side of the rendered frame in pixels."""
     pause_between: float = 1.0
     """Seconds the final frame of an episode stays up before the next one starts."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """Any other world settings (``shepherd_phys.config.make_config`` overrides, as ``--set`` gives them)."""
 
     def __post_init__(self) -> None:
         for name, low in (("episodes", 1), ("seed", 0)):
@@ -94,7 +96,9 @@ class TeleopConfig:
 
     def env_config(self) -> ShepherdConfig:
         """The env config recorded with every episode."""
-        return make_config(self.preset, n_sheep=self.n_sheep, n_dogs=self.n_dogs, max_steps=self.max_steps)
+        return make_config(
+            self.preset, n_sheep=self.n_sheep, n_dogs=self.n_dogs, max_steps=self.max_steps, **self.settings
+        )
 
 
 # -- control mapping (pure) --------------------------------------------------------------

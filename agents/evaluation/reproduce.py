@@ -199,10 +199,10 @@ def stored_task(path: Path, expected: str, episodes: int) -> dict[str, Any] | No
 # -- the driver -----------------------------------------------------------------------------------
 def _record_demos(out: Path, cfg: ReproduceConfig, progress: bool) -> tuple[Path, str]:
     from agents.data.demonstrations import record_demonstrations
-    from shepherd_phys.config import make_config
+    from shepherd_phys.settings import world_config
 
     demos = record_demonstrations(
-        make_config("open"), n_episodes=cfg.demo_episodes, seed=cfg.demo_seed, progress=progress
+        world_config(cfg.world), n_episodes=cfg.demo_episodes, seed=cfg.demo_seed, progress=progress
     )
     path = out / "demos.npz"
     demos.save(path)

@@ -70,6 +70,9 @@ class ReproduceConfig:
     """Overrides of ``ALIRLConfig.pure()`` (empty: its defaults)."""
     workers: int = 0
     """Ray workers (tasks at once); 0: one per CPU core."""
+    world: dict[str, Any] = field(default_factory=dict)
+    """World settings (``shepherd_phys.settings``) the demonstrations are recorded in; every row learns
+    and is tested in the demonstrations' world."""
 
     def __post_init__(self) -> None:
         for name, low in (("seeds", 1), ("demo_episodes", 1), ("test_episodes", 1), ("demo_seed", 0), ("workers", 0)):
