@@ -176,7 +176,7 @@ def test_flags_build_and_override_a_spec(tmp_path, capsys):
     data = apply_flags({}, "al_irl", ["k=25,50"], ["bc.epochs=3", "sigma_tag=wide"], "0-2")
     assert data == {
         "job": "al_irl",
-        "seeds": [0, 1, 2],
+        "seeds": {"first": 0, "count": 3},
         "grid": {"k": [25, 50]},
         "fixed": {"bc.epochs": 3, "sigma_tag": "wide"},
     }

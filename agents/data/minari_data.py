@@ -7,12 +7,15 @@ and our metadata (policy, env config, version) as the dataset's JSON ``descripti
 ``import_minari`` reads such a dataset back into :class:`~agents.data.demonstrations.Demonstrations`
 exactly. Datasets live where Minari keeps them (``MINARI_DATASETS_PATH``, else
 ``~/.minari/datasets``); ``minari:DATASET_ID`` names one wherever a demonstrations file is taken.
+Every id is checked by :func:`check_dataset_id` before anything touches the disk, since Minari
+joins it to the store's path as given (``../x-v0`` or ``/tmp/x-v0`` would land outside the store).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from typing import Any
 
 import numpy as np
@@ -30,9 +33,54 @@ def _minari() -> Any:
     return minari
 
 
+DATASET_ID_RE = re.compile(r"(?:[A-Za-z0-9_-]+/)*[A-Za-z0-9_-]+-v(?:0|[1-9][0-9]*)")
+"""``[NAMESPACE/...]NAME-vN`` in ASCII letters, digits, ``_`` and ``-``: no dots, no leading or doubled
+``/``, no whitespace, so the id is a relative path inside the store; Minari must parse it too."""
+MAX_DATASET_ID_CHARS = 200
+"""Longer ids are refused: each part becomes a folder name, which file systems cap at 255 bytes."""
+
+
+def check_dataset_id(dataset_id: Any) -> str:
+    """``dataset_id`` if it is a Minari dataset id that stays inside the store (``ValueError`` otherwise)."""
+    well_formed = (
+        isinstance(dataset_id, str)
+        and len(dataset_id) <= MAX_DATASET_ID_CHARS
+        and DATASET_ID_RE.fullmatch(dataset_id) is not None
+    )
+    if well_formed:
+        _minari()
+        from minari.dataset.minari_dataset import gen_dataset_id, parse_dataset_id
+
+        try:
+            well_formed = gen_dataset_id(*parse_dataset_id(dataset_id)) == dataset_id
+        except ValueError:  # Minari's own grammar is narrower (a namespace of one character)
+            well_formed = False
+    if not well_formed:
+        raise ValueError(
+            f"bad Minari dataset id {dataset_id!r}: expected [NAMESPACE/]NAME-vN (e.g. shepherd/planner-v0) "
+            f"in letters, digits, '_' and '-', at most {MAX_DATASET_ID_CHARS} characters"
+        )
+    return dataset_id
+
+
+def _local_datasets() -> dict[str, Any]:
+    """The ids of the store's datasets, or one line when a folder in it is not a dataset id."""
+    minari = _minari()
+    try:
+        return minari.list_local_datasets()
+    except ValueError as exc:  # Minari refuses the whole store for one malformed folder name
+        raise ValueError(f"the Minari store {_store()} holds a folder that is no dataset id: {exc}") from exc
+
+
+def _store() -> str:
+    from minari.storage import get_dataset_path
+
+    return str(get_dataset_path())
+
+
 def check_new_dataset(dataset_id: str) -> None:
-    """``ValueError`` if a local Minari dataset ``dataset_id`` already exists."""
-    if dataset_id in _minari().list_local_datasets():
+    """``ValueError`` if ``dataset_id`` is malformed or a local Minari dataset of that id already exists."""
+    if check_dataset_id(dataset_id) in _local_datasets():
         raise ValueError(f"Minari dataset {dataset_id!r} already exists; choose another id or delete it first")
 
 
@@ -76,8 +124,11 @@ def import_minari(dataset_id: str) -> Demonstrations:
     """Read a Minari dataset written by :func:`export_minari` (or any with 6-d observations and
     2-d actions and its env config in the description) into ``Demonstrations``."""
     minari = _minari()
-    if dataset_id not in minari.list_local_datasets():
-        raise ValueError(f"no local Minari dataset {dataset_id!r} (looked in MINARI_DATASETS_PATH or ~/.minari)")
+    if check_dataset_id(dataset_id) not in _local_datasets():
+        raise ValueError(
+            f"no local Minari dataset {dataset_id!r} in {_store()} (the store is MINARI_DATASETS_PATH, "
+            f"else ~/.minari/datasets)"
+        )
     dataset = minari.load_dataset(dataset_id)
     source = f"Minari dataset {dataset_id!r}"
     try:

@@ -10,14 +10,16 @@ A cell is a dict of fields; each job sorts them into env overrides (anything
 - ``al_irl``: record demonstrations of the default demonstrator (or load ``demos``), train hybrid AL-IRL with the
   seed as its training seed, and evaluate the chosen policy on ``episodes`` test episodes.
 
-Every row holds ``success_rate``, ``mean_steps``, ``reward_per_action`` and ``episodes``;
-episode jobs add the contacts of the episode per kind (``contacts_sheep_sheep``, ...: the sum
-over steps of ``info["contacts"]``, i.e. pair-steps of touching).
+Every row holds ``success_rate``, ``mean_steps``, ``reward_per_action`` and ``episodes``
+(``METRICS``); episode jobs add the contacts of the episode per kind (``contacts_sheep_sheep``,
+...: the sum over steps of ``info["contacts"]``, i.e. pair-steps of touching). ``Job.columns``
+lists a job's numbers, so a sweep can tell a row its job wrote from any other.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tempfile
 import time
 import traceback
@@ -33,6 +35,12 @@ from shepherd_phys.world import CONTACT_KINDS
 REQUIRED = object()
 """Default of a job setting the spec must give."""
 CONTACT_COLUMNS = tuple(f"contacts_{kind}" for kind in CONTACT_KINDS.values())
+METRICS = ("success_rate", "mean_steps", "reward_per_action", "episodes")
+"""The numbers every job's row holds."""
+EPISODE_COLUMNS = (*METRICS, *CONTACT_COLUMNS)
+AL_IRL_COLUMNS = (*METRICS, "train_seconds", "chosen_iteration", "final_t", "chosen_distance")
+TIMINGS = ("seconds", "cpu_seconds")
+"""The timings ``run_cell`` adds to every row it returns, whatever its status."""
 AL_IRL_FIXED = frozenset({"bc", "ddpg", "seed"})
 """ALIRLConfig fields a sweep does not set directly (the sweep seed moves all seeds: ``with_seed``)."""
 
@@ -54,6 +62,8 @@ class Job:
     run: Callable[[CellFields, int], dict[str, Any]]
     check: Callable[[CellFields], None]
     """Refuse a cell whose fields cannot work (raises ``ValueError``); runs in the driver, before Ray."""
+    columns: tuple[str, ...]
+    """The keys of the dict ``run`` returns, each a finite number (a stored row with others is not this job's)."""
     learning_fields: Callable[[], frozenset[str]] = frozenset
 
     def split(self, fields: Mapping[str, Any]) -> CellFields:
@@ -218,13 +228,14 @@ def _run_al_irl(cell: CellFields, seed: int) -> dict[str, Any]:
 
 
 JOBS: dict[str, Job] = {
-    "simulate": Job("simulate", {"policy": "strombom"}, _run_simulate, _check_simulate),
-    "evaluate": Job("evaluate", {"policy": REQUIRED}, _run_evaluate, _check_evaluate),
+    "simulate": Job("simulate", {"policy": "strombom"}, _run_simulate, _check_simulate, EPISODE_COLUMNS),
+    "evaluate": Job("evaluate", {"policy": REQUIRED}, _run_evaluate, _check_evaluate, EPISODE_COLUMNS),
     "al_irl": Job(
         "al_irl",
         {"demos": None, "demo_episodes": 20, "demo_seed": 0, "pure": False, "episodes": 50, "test_seed": 5000},
         _run_al_irl,
         _check_al_irl,
+        AL_IRL_COLUMNS,
         _al_irl_learning_fields,
     ),
 }
@@ -236,12 +247,22 @@ def get_job(name: str) -> Job:
     return JOBS[name]
 
 
+def is_finite_number(value: Any) -> bool:
+    """An int or float (not a bool) that is finite: what every number in a row must be."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def run_cell(job_name: str, fields: Mapping[str, Any], seed: int) -> dict[str, Any]:
-    """Run one (cell, seed); never raises: a failure comes back as ``status="error"`` with the error."""
+    """Run one (cell, seed); never raises: a failure comes back as ``status="error"`` with the error.
+    A result that is not exactly the job's ``columns``, all finite, is such a failure too (a sweep
+    would not take it back on resume)."""
     t0, cpu0 = time.perf_counter(), time.process_time()
     try:
         job = get_job(job_name)
-        row: dict[str, Any] = {"status": "ok", "error": "", **job.run(job.split(fields), seed)}
+        result = job.run(job.split(fields), seed)
+        if set(result) != set(job.columns) or not all(map(is_finite_number, result.values())):
+            raise RuntimeError(f"job {job_name!r} returned {result!r}, not finite numbers for {list(job.columns)}")
+        row: dict[str, Any] = {"status": "ok", "error": "", **result}
     except Exception as exc:
         last = traceback.extract_tb(exc.__traceback__)[-1]
         row = {"status": "error", "error": f"{type(exc).__name__}: {exc} ({last.filename}:{last.lineno})"}

@@ -14,7 +14,10 @@ the fields held fixed (``[fixed]``) and the seeds::
 Every (cell, seed) is one Ray task and one row. A finished row is written at once to
 ``OUT/cells/<id>.json`` (atomically), so a stopped sweep loses at most the tasks in flight
 and a rerun skips every finished row (failed rows are run again). ``id`` hashes the job, all
-fields and the seed, so an edited spec reuses the rows it shares with the old one. At the
+fields and the seed, so an edited spec reuses the rows it shares with the old one. A row is
+reused only if it is one this code wrote for that cell (``check_row``: its file name is its
+cell's id, its fingerprint matches, its keys and numbers are well formed); any other file in
+``cells/`` is reported once and its cell runs again. At the
 end the sweep writes ``results.csv`` (one row per cell and seed), ``summary.csv`` (one row
 per cell: success rate with a 95 % Wilson interval, mean steps with a 95 % t interval,
 mean contacts per kind) and ``plots/`` (success and steps against each varied field).
@@ -26,16 +29,22 @@ on one, ``ray start --address HEAD:6379`` on the others, each with this project'
 installed) and pass ``--address HEAD:6379``: the driver ships this checkout's ``shepherd_phys``
 and ``agents`` packages to the workers and writes every row itself, so only files a cell reads
 (checkpoints, a ``demos`` file) must exist on the workers.
+
+Limits, checked before anything is expanded or run: a spec file is a regular file of at most
+``MAX_SPEC_BYTES``, a sweep has at most ``MAX_SEEDS`` seeds and ``MAX_CELLS`` (cell, seed) pairs
+(split a bigger study into several sweeps).
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import itertools
 import json
 import math
 import os
+import stat
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -45,8 +54,9 @@ from typing import Any
 import numpy as np
 
 from agents.ray_runtime import run_tasks
-from agents.sweeps.jobs import CONTACT_COLUMNS, get_job, run_cell
-from shepherd_phys.fileio import atomic_path, read_json, write_json_atomic
+from agents.sweeps.jobs import CONTACT_COLUMNS, METRICS, TIMINGS, get_job, is_finite_number, run_cell
+from shepherd_phys.fileio import atomic_path, write_json_atomic
+from shepherd_phys.settings import check_finite, parse_value
 
 try:
     import tomllib
@@ -55,8 +65,21 @@ except ModuleNotFoundError:  # Python 3.10
 
 SPEC_KEYS = {"job", "seeds", "grid", "fixed"}
 MARKER = "sweep.json"
-METRICS = ("success_rate", "mean_steps", "reward_per_action", "episodes")
 Value = bool | int | float | str
+MAX_SPEC_BYTES = 1_000_000
+"""Largest spec file read (a spec is a few hundred bytes)."""
+MAX_ROW_BYTES = 1_000_000
+"""Largest ``cells/*.json`` read (a row is about a kilobyte)."""
+MAX_SEEDS = 100_000
+"""Most seeds a sweep takes."""
+MAX_CELLS = 10_000
+"""Most (cell, seed) pairs a sweep holds: checking, expanding and tabling more takes minutes."""
+MAX_KEY_DEPTH = 8
+"""Deepest table nesting in ``grid`` and ``fixed`` (``bc.epochs`` is 2)."""
+ROW_FORMAT = 1
+"""Bumped when a row's meaning changes, so rows written before are rerun rather than merged."""
+ROW_KEYS = frozenset({"cell", "job", "seed", "fields", "fingerprint", "status", "error"})
+"""The keys of every row besides its job's numbers (``Job.columns``) and the optional timings."""
 
 
 # -- spec ------------------------------------------------------------------------------------------
@@ -80,22 +103,29 @@ class SweepSpec:
         grid, fixed = data.get("grid") or {}, data.get("fixed") or {}
         if not isinstance(grid, Mapping) or not isinstance(fixed, Mapping):
             raise ValueError("grid and fixed must be tables of field = value(s)")
-        grid, fixed = _flatten(grid), _flatten(fixed)
+        grid, fixed = _flatten(grid, "grid"), _flatten(fixed, "fixed")
         if not grid:
             raise ValueError("empty grid: give at least one field to vary, e.g. [grid] n_sheep = [5, 10]")
         for key, values in grid.items():
             if not isinstance(values, list) or not values:
-                raise ValueError(f"grid.{key} must be a non-empty list of values, got {values!r}")
-            if len({json.dumps(v) for v in values}) != len(values):
-                raise ValueError(f"grid.{key} repeats a value: {values!r}")
+                raise ValueError(f"grid.{key} must be a non-empty list of values, got {_short(values)}")
             for v in values:
                 _check_value(f"grid.{key}", v)
+            if len({json.dumps(v) for v in values}) != len(values):
+                raise ValueError(f"grid.{key} repeats a value: {_short(values)}")
         for key, v in fixed.items():
             _check_value(f"fixed.{key}", v)
         both = set(grid) & set(fixed)
         if both:
             raise ValueError(f"fields both varied and fixed: {sorted(both)}")
-        return cls(data["job"], {k: tuple(v) for k, v in grid.items()}, dict(fixed), _seeds(data.get("seeds")))
+        seeds = _seeds(data.get("seeds"))
+        n_cells = math.prod(len(v) for v in grid.values()) * len(seeds)
+        if n_cells > MAX_CELLS:
+            raise ValueError(
+                f"the spec has {n_cells} (cell, seed) pairs, more than the {MAX_CELLS} a sweep takes; "
+                f"split it into several sweeps"
+            )
+        return cls(data["job"], {k: tuple(v) for k, v in grid.items()}, dict(fixed), seeds)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -106,57 +136,79 @@ class SweepSpec:
         }
 
 
-def _flatten(table: Mapping[str, Any]) -> dict[str, Any]:
+def _flatten(table: Mapping[str, Any], where: str, depth: int = 1) -> dict[str, Any]:
     """TOML's dotted keys (``bc.epochs = 3`` is ``{"bc": {"epochs": 3}}``) back to ``"bc.epochs"``."""
+    if depth > MAX_KEY_DEPTH:
+        raise ValueError(f"{where}: tables nest deeper than {MAX_KEY_DEPTH} levels")
     flat: dict[str, Any] = {}
     for key, value in table.items():
         if isinstance(value, Mapping):
-            flat.update({f"{key}.{k}": v for k, v in _flatten(value).items()})
+            flat.update({f"{key}.{k}": v for k, v in _flatten(value, f"{where}.{key}", depth + 1).items()})
         else:
             flat[key] = value
     return flat
 
 
+def _short(value: Any, limit: int = 200) -> str:
+    """``repr(value)`` cut to ``limit`` characters, for messages about values of any size."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}..."
+
+
 def _check_value(where: str, value: Any) -> None:
     numbers = isinstance(value, list) and all(isinstance(v, (int, float)) for v in value)
     if not isinstance(value, (bool, int, float, str)) and not numbers:
-        raise ValueError(f"{where}: values must be numbers, booleans or strings, got {value!r}")
+        raise ValueError(f"{where}: values must be numbers, booleans or strings, got {_short(value)}")
+
+
+def _is_natural(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
 def _seeds(value: Any) -> tuple[int, ...]:
     if isinstance(value, Mapping) and set(value) == {"first", "count"}:
         first, count = value["first"], value["count"]
-        if isinstance(first, int) and isinstance(count, int) and count >= 1 and first >= 0:
+        if _is_natural(first) and _is_natural(count) and 1 <= count <= MAX_SEEDS:
             return tuple(range(first, first + count))
-    elif (
-        isinstance(value, list)
-        and value
-        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)
-    ):
+    elif isinstance(value, list) and 1 <= len(value) <= MAX_SEEDS and all(_is_natural(s) for s in value):
         if len(set(value)) == len(value):
             return tuple(value)
-        raise ValueError(f"seeds repeat: {value!r}")
+        raise ValueError(f"seeds repeat: {_short(value)}")
     raise ValueError(
-        f"seeds must be a non-empty list of distinct integers >= 0 or {{first = S, count = N}}, got {value!r}"
+        f"seeds must be 1 to {MAX_SEEDS} distinct integers >= 0, as a list or {{first = S, count = N}}, "
+        f"got {_short(value)}"
     )
 
 
+def _read_regular_file(path: Path, max_bytes: int, what: str) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most ``max_bytes``, else ``ValueError``.
+
+    A FIFO or device is refused without reading it (``/dev/zero`` never ends, a FIFO blocks):
+    checked before opening, and again on the opened file (non-blocking) in case it was swapped.
+    """
+    if not stat.S_ISREG(os.stat(path).st_mode):
+        raise ValueError(f"{what} {path}: not a regular file")
+    with open(os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0)), "rb") as fh:
+        info = os.fstat(fh.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            raise ValueError(f"{what} {path}: not a regular file")
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise ValueError(f"{what} {path}: larger than {max_bytes} bytes")
+    return data
+
+
 def load_spec(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The raw spec dict of a TOML file (``ValueError`` naming the file when it is not TOML)."""
+    """The raw spec dict of a TOML file (``ValueError`` naming the file when it is not a small
+    regular file of UTF-8 TOML)."""
     path = Path(path)
+    data = _read_regular_file(path, MAX_SPEC_BYTES, "spec")
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
+        return tomllib.loads(data.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: not a valid TOML spec ({exc})") from exc
-
-
-def parse_value(text: str) -> Value:
-    """A flag value as TOML reads it (``10``, ``0.5``, ``true``, ``"gate"``); bare words stay strings."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
+    except RecursionError:
+        raise ValueError(f"{path}: not a valid TOML spec (nested too deeply)") from None
 
 
 def apply_flags(
@@ -171,11 +223,17 @@ def apply_flags(
         if not sep or not key:
             raise ValueError(f"expected FIELD=VALUE, got {item!r}")
         data[other].pop(key, None)
-        data[table][key] = [parse_value(t) for t in text.split(",")] if table == "grid" else parse_value(text)
+        values = [parse_value(t) for t in text.split(",")] if table == "grid" else parse_value(text)
+        check_finite(key, text, values)
+        data[table][key] = values
     if seeds is not None:
         first, sep, last = seeds.partition("-")
-        try:
-            data["seeds"] = list(range(int(first), int(last) + 1)) if sep else [int(s) for s in seeds.split(",")]
+        try:  # a range as first and count: ``_seeds`` refuses too many before any list is built
+            data["seeds"] = (
+                {"first": int(first), "count": int(last) - int(first) + 1}
+                if sep
+                else [int(s) for s in seeds.split(",")]
+            )
         except ValueError:
             raise ValueError(f"--seeds takes FIRST-LAST or S,S,...; got {seeds!r}") from None
     return data
@@ -192,15 +250,32 @@ class Cell:
     id: str
 
 
+def cell_id(job: str, fields: Mapping[str, Value], seed: int) -> str:
+    """The id (and ``cells/`` file name) of one (cell, seed): a hash of the job, all fields and the seed."""
+    key = json.dumps([job, sorted(fields.items()), seed], sort_keys=True)
+    return hashlib.sha1(key.encode()).hexdigest()[:16]
+
+
+def fingerprint(job: str, fields: Mapping[str, Value], seed: int) -> str:
+    """What a row depends on, hashed: the row format, job, fields, seed and the job's settings
+    with their defaults filled in (``Job.split``), so a changed default reruns its rows."""
+    material = {
+        "format": ROW_FORMAT,
+        "job": job,
+        "fields": dict(fields),
+        "seed": seed,
+        "settings": dataclasses.asdict(get_job(job).split(fields)),
+    }
+    return hashlib.sha256(json.dumps(material, sort_keys=True).encode()).hexdigest()
+
+
 def expand(spec: SweepSpec) -> list[Cell]:
     """Every (grid point, seed), grid points in spec order (last field fastest), then seeds."""
     cells = []
     for values in itertools.product(*spec.grid.values()):
         varied = dict(zip(spec.grid, values))
         fields = {**varied, **spec.fixed}
-        for seed in spec.seeds:
-            key = json.dumps([spec.job, sorted(fields.items()), seed], sort_keys=True)
-            cells.append(Cell(fields, varied, seed, hashlib.sha1(key.encode()).hexdigest()[:16]))
+        cells.extend(Cell(fields, varied, seed, cell_id(spec.job, fields, seed)) for seed in spec.seeds)
     return cells
 
 
@@ -232,20 +307,81 @@ def prepare_out(out: Path, spec: SweepSpec) -> None:
     write_json_atomic(out / MARKER, spec.to_dict())
 
 
+def check_row(row: Any, name: str) -> None:
+    """``ValueError`` saying why, unless ``row`` (read from ``cells/<name>.json``) is one ``_record``
+    wrote: ``name`` is the id of its job, fields and seed, its fingerprint is theirs, it has exactly
+    the keys of its status and job, and its numbers are finite (a rate in [0, 1], episodes >= 1)."""
+    if not isinstance(row, dict):
+        raise ValueError("not a JSON object")
+    job, fields, seed = row.get("job"), row.get("fields"), row.get("seed")
+    if not isinstance(job, str) or not isinstance(fields, dict) or not _is_natural(seed):
+        raise ValueError("no job, fields and seed")
+    for key, value in fields.items():
+        _check_value(f"field {key}", value)
+    if name != cell_id(job, fields, seed) or row.get("cell") != name:
+        raise ValueError("its name and cell are not the id of its job, fields and seed")
+    if row.get("fingerprint") != fingerprint(job, fields, seed):
+        raise ValueError("its fingerprint is not that of its job, fields, seed and settings")
+    status, error = row.get("status"), row.get("error")
+    columns = get_job(job).columns if status == "ok" else ()
+    if status not in ("ok", "error") or not isinstance(error, str) or (error == "") != (status == "ok"):
+        raise ValueError('status must be "ok" with no error, or "error" with one')
+    keys = set(row) - set(TIMINGS)
+    if keys != ROW_KEYS | set(columns):
+        raise ValueError(f"keys missing or unexpected: {sorted(keys ^ (ROW_KEYS | set(columns)))}")
+    bad = [k for k in (*columns, *TIMINGS) if k in row and not is_finite_number(row[k])]
+    if columns and not bad:
+        bad += [] if 0 <= row["success_rate"] <= 1 else ["success_rate"]
+        bad += [] if isinstance(row["episodes"], int) and row["episodes"] >= 1 else ["episodes"]
+    if bad:
+        raise ValueError(f"malformed numbers: {bad}")
+
+
 def finished_rows(out: Path) -> dict[str, dict[str, Any]]:
-    """The rows in ``out/cells`` by id; an unreadable file is skipped (its cell runs again)."""
-    rows = {}
+    """The rows in ``out/cells`` that pass ``check_row``, by cell id. Every other file (unreadable,
+    stale, renamed, forged) is reported in one line on stderr and left out: its cell runs again."""
+    rows, ignored = {}, []
     for path in sorted((out / "cells").glob("[!.]*.json")):
         try:
-            row = read_json(path)
-            rows[row["cell"]] = row
-        except (ValueError, OSError, KeyError, TypeError) as exc:
-            print(f"sweep: ignoring {path} ({exc!r}); its cell runs again", file=sys.stderr)
+            row = json.loads(_read_regular_file(path, MAX_ROW_BYTES, "cell file"))
+            check_row(row, path.stem)
+        except (ValueError, OSError) as exc:  # a UnicodeDecodeError and a JSONDecodeError are ValueErrors
+            ignored.append(f"{path.name}: {exc}")
+            continue
+        except RecursionError:
+            ignored.append(f"{path.name}: nested too deeply")
+            continue
+        rows[path.stem] = row
+    if ignored:
+        print(
+            f"sweep: ignored {len(ignored)} stale, damaged or forged cell files in {out / 'cells'} "
+            f"(first: {ignored[0]}); their cells run again",
+            file=sys.stderr,
+        )
     return rows
 
 
+def resumable_rows(out: Path, spec: SweepSpec, cells: Sequence[Cell]) -> dict[str, dict[str, Any]]:
+    """The ``finished_rows`` of ``cells`` by id, each with exactly its cell's job, fields and seed."""
+    found = finished_rows(out)
+    return {
+        c.id: row
+        for c in cells
+        if (row := found.get(c.id)) is not None
+        and (row["job"], row["seed"]) == (spec.job, c.seed)
+        and json.dumps(row["fields"], sort_keys=True) == json.dumps(c.fields, sort_keys=True)
+    }
+
+
 def _record(out: Path, cell: Cell, job: str, result: Mapping[str, Any]) -> dict[str, Any]:
-    row = {"cell": cell.id, "job": job, "seed": cell.seed, "fields": cell.fields, **result}
+    row = {
+        "cell": cell.id,
+        "job": job,
+        "seed": cell.seed,
+        "fields": cell.fields,
+        "fingerprint": fingerprint(job, cell.fields, cell.seed),
+        **result,
+    }
     write_json_atomic(out / "cells" / f"{cell.id}.json", row)
     return row
 
@@ -274,10 +410,12 @@ def run_sweep(
     """Run the spec's unfinished (cell, seed) pairs on Ray, then write the tables and plots."""
     from tqdm.auto import tqdm
 
+    if max_cells is not None and (not _is_natural(max_cells) or max_cells < 1):
+        raise ValueError(f"max_cells must be an integer >= 1, got {max_cells!r}")
     out = Path(out)
     cells = check_spec(spec)
     prepare_out(out, spec)
-    rows = finished_rows(out)
+    rows = resumable_rows(out, spec, cells)
     todo = [c for c in cells if rows.get(c.id, {}).get("status") != "ok"]
     if max_cells is not None:
         todo = todo[:max_cells]
@@ -311,7 +449,7 @@ def table_rows(spec: SweepSpec, rows: Sequence[Mapping[str, Any]]) -> tuple[list
             "cell": r["cell"],
             "seed": r["seed"],
             **r["fields"],
-            **{k: v for k, v in r.items() if k not in ("cell", "seed", "fields", "job")},
+            **{k: v for k, v in r.items() if k not in ("cell", "seed", "fields", "job", "fingerprint")},
         }
         for r in rows
     ]
