@@ -4,7 +4,7 @@ Both fit the 32-16 ``Actor`` DDPG uses by minimising the mean squared error betw
 action and the demonstrated one, over shuffled mini-batches.
 
 - ``variant="paper"``: the paper's "DNN" baseline (Section V.D): SGD with momentum on every
-  pair, observations multiplied by ``obs_scale`` (1/150), the last epoch's weights.
+  pair, observations multiplied by ``obs_scale`` (``agents.rl.networks.OBS_SCALE``, 1/150), the last epoch's weights.
 - ``variant="library"`` (``BCConfig.library()``): BC as a well-kept imitation library trains
   it. Whole episodes are held out for validation (``val_fraction``); observations are
   standardised with the training pairs' mean and std; AdamW with weight decay; the weights of
@@ -29,7 +29,7 @@ import math
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -38,10 +38,8 @@ from tqdm import tqdm
 
 from agents.data.demonstrations import Demonstrations
 from agents.logger import Logger, NullLogger
+from agents.rl.networks import OBS_SCALE, Actor, ActorPolicy
 from agents.seeding import check_training_seed
-
-if TYPE_CHECKING:
-    from agents.rl.networks import ActorPolicy
 
 MAX_LR = 1.0
 """Largest accepted learning rate: beyond it SGD and Adam diverge on this loss."""
@@ -55,7 +53,7 @@ class BCConfig:
     """"paper": SGD with momentum on all pairs; "library": see ``BCConfig.library``."""
     hidden: tuple[int, ...] = (32, 16)
     """Hidden layer widths (the paper: 32 and 16)."""
-    obs_scale: float = 1.0 / 150.0
+    obs_scale: float = OBS_SCALE
     """Observation scale applied inside the saved actor (paddock units to ~[-1, 1])."""
     epochs: int = 300
     """Passes over the training pairs (the library variant's maximum)."""
@@ -138,8 +136,6 @@ class BCResult:
 
     def policy(self) -> ActorPolicy:
         """The fitted actor as a deterministic policy."""
-        from agents.rl.networks import ActorPolicy
-
         return ActorPolicy(self.actor, name="bc")
 
 
@@ -175,8 +171,6 @@ def standardisation(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def fold_input_affine(actor: nn.Module, mean: np.ndarray, std: np.ndarray, obs_scale: float) -> nn.Module:
     """An ``Actor`` on ``obs * obs_scale`` equal to ``actor`` on ``(obs - mean) / std``."""
-    from agents.rl.networks import Actor
-
     folded = Actor(actor.obs_dim, actor.act_dim, actor.hidden, obs_scale)
     state = {k: v.detach().clone() for k, v in actor.state_dict().items()}
     w = state["net.0.weight"].double()
@@ -202,8 +196,6 @@ def train_bc(
     """Fit an ``Actor`` to ``demos`` by minibatch MSE regression (``cfg.variant``; module docstring).
 
     ``logger`` receives ``bc/train_loss`` (and ``bc/val_loss``) per epoch."""
-    from agents.rl.networks import Actor
-
     torch.set_num_threads(cfg.torch_threads)
     library = cfg.variant == "library"
     train_idx, val_idx = split_episodes(demos, cfg.val_fraction if library else 0.0, cfg.seed)

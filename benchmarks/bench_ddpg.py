@@ -41,7 +41,7 @@ from shepherd_phys.config import make_config
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.rollout import run_episodes
 
-OBS_SCALE = 1.0 / 150.0
+OBS_SCALE = DDPGConfig().obs_scale  # as our networks scale their input
 IMPLS = ("ours", "sb3")
 
 

@@ -44,7 +44,7 @@ from tqdm import tqdm
 
 from agents.checkpoint import check_buffer_size, check_hidden, load_checkpoint, save_checkpoint
 from agents.logger import Logger, NullLogger
-from agents.rl.networks import Actor, ActorPolicy, Critic, MLPKernel, NumpyActor, flatten_parameters
+from agents.rl.networks import OBS_SCALE, Actor, ActorPolicy, Critic, MLPKernel, NumpyActor, flatten_parameters
 from agents.rl.replay import ReplayMemory
 from agents.rl.rewards import EnvReward, RewardFunction
 from agents.seeding import check_training_seed
@@ -66,7 +66,7 @@ class DDPGConfig:
 
     hidden: tuple[int, ...] = (32, 16)
     """Hidden layer widths of actor and critic (paper: 32 and 16)."""
-    obs_scale: float = 1.0 / 150.0
+    obs_scale: float = OBS_SCALE
     """Networks multiply observations by this (1 / paddock side for ShepherdPhys)."""
     buffer_size: int = 100_000
     """Replay memory capacity in transitions (paper: 100,000)."""

@@ -2,7 +2,7 @@
 
 The paper (Section V.D) uses two hidden layers of 32 and 16 units for every network.
 Observations are raw paddock-unit offsets (up to ~150), so both networks multiply their
-input by ``obs_scale`` (default 1/150) before the first layer.
+input by ``obs_scale`` (default ``OBS_SCALE``) before the first layer.
 """
 
 from __future__ import annotations
@@ -13,6 +13,10 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
+
+OBS_SCALE = 1.0 / 150.0
+"""The default input scale of every network: 1 / the default paddock side, so offsets in paddock units
+come to about [-1, 1]. A per-dimension standardisation measured no better (NOTES.md, session 7)."""
 
 
 def _mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
@@ -38,7 +42,7 @@ class Actor(nn.Module):
         obs_dim: int,
         act_dim: int,
         hidden: Sequence[int] = (32, 16),
-        obs_scale: float = 1.0 / 150.0,
+        obs_scale: float = OBS_SCALE,
     ) -> None:
         super().__init__()
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
@@ -74,7 +78,7 @@ class Critic(nn.Module):
         obs_dim: int,
         act_dim: int,
         hidden: Sequence[int] = (32, 16),
-        obs_scale: float = 1.0 / 150.0,
+        obs_scale: float = OBS_SCALE,
     ) -> None:
         super().__init__()
         self.obs_scale = float(obs_scale)
