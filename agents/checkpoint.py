@@ -13,7 +13,9 @@ If a crash interrupts the two renames, ``load_checkpoint`` finds ``.NAME.old`` a
 so the previous complete checkpoint always stays loadable; the next save removes temporary
 directories left by processes that died. The directory belongs to the checkpoint: other
 files in it are dropped by the next save. A symbolic link to a directory is followed (the
-checkpoint goes into its target, the link stays).
+checkpoint goes into its target, the link stays); a symbolic link loop is refused
+before any work. A save that runs out of room (a full disk) is one ``OSError`` naming the
+checkpoint, whose previous version stays intact; its temporary directory is removed.
 
 The world: ``env_config`` is the trained-in world as ``ShepherdConfig.to_dict`` holds it, every leaf
 (so every ``--set`` of the run) and the preset; a field missing from an older checkpoint, written
@@ -28,8 +30,7 @@ plain names that stay inside the directory; tensors must be finite, on save and 
 
 from __future__ import annotations
 
-import math
-import os
+import io
 import pickle
 import re
 import shutil
@@ -42,16 +43,19 @@ from typing import Any
 import numpy as np
 import torch
 
-from shepherd_phys.config import ShepherdConfig
+from shepherd_phys.config import ShepherdConfig, check_real
 from shepherd_phys.fileio import (
     MAX_NPZ_BYTES,
+    NO_ROOM,
     check_writable_folder,
     check_zip_sizes,
     load_npz,
     read_json,
     remove_orphans,
+    resolve_path,
     save_npz_atomic,
     temp_prefix,
+    write_failure,
     write_json_atomic,
 )
 from shepherd_phys.settings import stored_config
@@ -119,9 +123,7 @@ def validate_meta(meta: dict[str, Any], source: str) -> None:
     for key in ("obs_dim", "act_dim"):
         if not _is_int(network.get(key)) or not 1 <= network[key] <= MAX_DIM:
             raise ValueError(f"{source}: network.{key} must be an integer in 1..{MAX_DIM}, got {network.get(key)!r}")
-    scale = network.get("obs_scale")
-    if not (isinstance(scale, (int, float)) and not isinstance(scale, bool) and math.isfinite(scale) and scale > 0):
-        raise ValueError(f"{source}: network.obs_scale must be a positive finite number, got {scale!r}")
+    check_real(f"{source}: network.obs_scale", network.get("obs_scale"), lower=0.0, strict=True)
     config = meta.get("config") if isinstance(meta.get("config"), dict) else {}
     blocks = {
         "network": network,
@@ -155,9 +157,45 @@ def _check_finite(state: dict[str, Any], where: str) -> None:
             raise ValueError(f"{where}: {key} holds NaN or infinite values (training diverged?)")
 
 
+def checked_array(arrays: dict[str, np.ndarray], key: str, shape: tuple[int, ...], source: str | Path) -> np.ndarray:
+    """``arrays[key]`` as finite float64 numbers of ``shape``; ``ValueError`` naming ``source`` and ``key``
+    if it is missing, not numbers, of another shape, or holds NaN or infinite values."""
+    if key not in arrays:
+        raise ValueError(f"{source}: no array {key!r}")
+    array = np.asarray(arrays[key])
+    if array.dtype.kind not in "biuf" or array.shape != shape:
+        raise ValueError(f"{source}: {key} is {array.dtype} {array.shape}, expected numbers of shape {shape}")
+    with np.errstate(over="ignore"):
+        array = array.astype(np.float64)
+    if not np.isfinite(array).all():
+        raise ValueError(f"{source}: {key} holds NaN or infinite values")
+    return array
+
+
+def check_fits(module: torch.nn.Module, state: Any, path: str | Path) -> None:
+    """``ValueError`` naming ``path`` unless the state_dict ``state`` loads into ``module``: the same keys
+    and shapes (``module`` is overwritten; pass a scratch copy)."""
+    if not isinstance(state, dict):
+        raise ValueError(f"{path}: missing, or not a state_dict")
+    try:
+        module.load_state_dict(state)
+    except RuntimeError as exc:
+        detail = " ".join(str(exc).split())
+        raise ValueError(f"{path}: does not fit the checkpoint's network ({detail})") from None
+
+
 def _real(directory: str | Path) -> Path:
-    """``directory`` with symbolic links resolved."""
-    return Path(os.path.realpath(directory))
+    """``directory`` with symbolic links resolved; ``ValueError`` if a link on the way loops
+    (``shepherd_phys.fileio.resolve_path``)."""
+    return resolve_path(directory, "checkpoint folder")
+
+
+def _save_state(state: dict[str, Any], path: Path) -> None:
+    """``torch.save`` into memory, then one plain write to ``path``: a failed write is then an ``OSError``
+    (torch's own file writer reports a short write as a ``RuntimeError``, "unexpected pos ...")."""
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    path.write_bytes(buffer.getbuffer())
 
 
 def check_checkpoint_dir(directory: str | Path) -> Path:
@@ -196,6 +234,17 @@ class Checkpoint:
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise ValueError(f"{self.header_path}: invalid env_config ({exc})") from exc
 
+    def check_sizes(self, obs_dim: int, act_dim: int, what: str) -> None:
+        """``ValueError`` naming the checkpoint unless its network takes ``obs_dim`` numbers per observation
+        and gives ``act_dim`` per action, those of ``what`` (``"demonstrations d.npz"``, ``"this world"``):
+        one line before a mismatch fails deep in a matrix product."""
+        network = self.meta["network"]
+        if (network["obs_dim"], network["act_dim"]) != (obs_dim, act_dim):
+            raise ValueError(
+                f"{self.header_path}: its network takes {network['obs_dim']} numbers per observation and gives "
+                f"{network['act_dim']} per action, but {what} has {obs_dim} and {act_dim} (another number of dogs?)"
+            )
+
 
 def _old_path(directory: Path) -> Path:
     return directory.parent / f".{directory.name}.old"
@@ -231,17 +280,23 @@ def save_checkpoint(
     tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(directory.name), dir=directory.parent))
     try:
         tmp.chmod(0o755)  # mkdtemp's 0700 would make the checkpoint private to its writer
-        for name, state in tensors.items():
-            torch.save(state, tmp / f"{name}.pt")
-        for name, group in arrays.items():
-            save_npz_atomic(tmp / f"{name}.npz", **group)
         header = {
             "format": FORMAT,
             "version": VERSION,
             "kind": kind,
             "files": {"tensors": sorted(tensors), "arrays": sorted(arrays)},
         }
-        write_json_atomic(tmp / "checkpoint.json", {**header, **meta})
+        try:
+            for name, state in tensors.items():
+                _save_state(state, tmp / f"{name}.pt")
+            for name, group in arrays.items():
+                save_npz_atomic(tmp / f"{name}.npz", **group)
+            write_json_atomic(tmp / "checkpoint.json", {**header, **meta})
+        except OSError as exc:
+            if exc.errno not in NO_ROOM:
+                raise
+            kept = "the previous checkpoint is intact" if has_checkpoint(directory) else "nothing was saved"
+            raise write_failure(exc, f"checkpoint {directory}", kept) from exc
         if directory.exists():
             directory.rename(old)
             if (old / LOGS).is_dir():

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import sys
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,7 +37,7 @@ class Segment:
     def __post_init__(self) -> None:
         object.__setattr__(self, "a", _point("Segment a", self.a))
         object.__setattr__(self, "b", _point("Segment b", self.b))
-        object.__setattr__(self, "radius", _real("Segment radius", self.radius, lower=0.0, strict=True))
+        object.__setattr__(self, "radius", check_real("Segment radius", self.radius, lower=0.0, strict=True))
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point (M, 2) to the wall's surface (negative inside it)."""
@@ -307,34 +308,60 @@ def _obstacle_from_dict(data: Any) -> Obstacle:
 # -- field checks: one place for the types and ranges of every config value ------------------
 
 
+MAX_INTEGER = 2**53
+"""Largest value of an integer field: every integer up to it is exact as a float (and an int64)."""
+MAX_PADDOCK_SIZE = 1500.0
+"""Largest paddock side, ten times the paper's 150: the start area's grid of body-sized cells
+(``start_cells``) then stays within a few million cells."""
+
+
 def _is_int(value: Any) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
 
 
-def _int(name: str, value: Any, lower: int) -> int:
-    if not _is_int(value) or value < lower:
-        raise ValueError(f"{name} must be an integer >= {lower}, got {value!r}")
+def _shown(value: Any) -> str:
+    """``repr(value)`` for an error message, or what it is if it holds an integer too long to print."""
+    if _is_int(value) and int(value).bit_length() > 64:
+        return f"an integer of about {int(int(value).bit_length() * math.log10(2)) + 1} digits"
+    try:
+        return repr(value)
+    except ValueError:  # an integer past Python's digit limit for str()
+        return f"a {type(value).__name__} holding an integer too long to print"
+
+
+def check_int(name: str, value: Any, lower: int, upper: int = MAX_INTEGER) -> int:
+    """``value`` as an int in ``lower..upper``; booleans, floats and integers past ``MAX_INTEGER`` are refused."""
+    if not _is_int(value) or not lower <= value <= upper:
+        high = " (and <= 2**53)" if upper == MAX_INTEGER else f" and <= {upper}"
+        raise ValueError(f"{name} must be an integer >= {lower}{high}, got {_shown(value)}")
     return int(value)
 
 
-def _real(name: str, value: Any, lower: float | None = None, upper: float | None = None, strict: bool = False) -> float:
-    """``value`` as a finite float in the given range; booleans, strings and None are refused."""
+def check_real(
+    name: str, value: Any, lower: float | None = None, upper: float | None = None, strict: bool = False
+) -> float:
+    """``value`` as a finite float in the given range; booleans, strings, None and numbers too large
+    for a float (an integer of 400 digits, checked before converting) are refused."""
     ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-    number = float(value) if ok else math.nan
+    number = float(value) if ok and abs(value) <= sys.float_info.max else math.nan
     ok = ok and math.isfinite(number)
     ok = ok and (lower is None or (number > lower if strict else number >= lower))
     ok = ok and (upper is None or number <= upper)
     if not ok:
-        low = "" if lower is None else f" {'>' if strict else '>='} {lower:g}"
-        high = "" if upper is None else f" and <= {upper:g}"
-        raise ValueError(f"{name} must be a finite number{low}{high}, got {value!r}")
+        if lower is not None and upper is not None:
+            bounds = f" and in {'(' if strict else '['}{lower:g}, {upper:g}]"
+        elif lower is not None:
+            bounds = f" and {'>' if strict else '>='} {lower:g}"
+        else:
+            bounds = "" if upper is None else f" and <= {upper:g}"
+        raise ValueError(f"{name} must be finite{bounds} (a real number), got {_shown(value)}")
     return number
 
 
 def _point(name: str, value: Any) -> Point:
     if not isinstance(value, (tuple, list, np.ndarray)) or len(value) != 2:
-        raise ValueError(f"{name} must be an (x, y) pair of numbers, got {value!r}")
-    return (_real(name, value[0]), _real(name, value[1]))
+        raise ValueError(f"{name} must be an (x, y) pair of numbers, got {_shown(value)}")
+    return (check_real(name, value[0]), check_real(name, value[1]))
 
 
 _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
@@ -353,7 +380,7 @@ _RANGES: dict[str, tuple[float | None, float | None, bool]] = {
     "friction": (0.0, None, False),
     "elasticity": (0.0, 1.0, False),
     "wall_radius": (0.0, None, True),
-    "paddock_size": (0.0, None, True),
+    "paddock_size": (0.0, MAX_PADDOCK_SIZE, True),
     "success_radius": (0.0, None, True),
 }
 _INT_LOWER = {
@@ -374,24 +401,24 @@ def _check_fields(params: Any, group: str) -> None:
         if f.name in _INT_LOWER:
             if value is None and f.type == "int | None":
                 continue
-            value = _int(name, value, _INT_LOWER[f.name])
+            value = check_int(name, value, _INT_LOWER[f.name])
         elif f.name in _RANGES:
             lower, upper, strict = _RANGES[f.name]
-            value = _real(name, value, lower, upper, strict)
+            value = check_real(name, value, lower, upper, strict)
         elif f.type == "bool":
             if not isinstance(value, (bool, np.bool_)):
-                raise ValueError(f"{name} must be True or False, got {value!r}")
+                raise ValueError(f"{name} must be True or False, got {_shown(value)}")
             value = bool(value)
         elif f.name == "target":
             value = _point(name, value)
         elif f.name == "start_area":
             if value is not None:
                 if not isinstance(value, (tuple, list)) or len(value) != 4:
-                    raise ValueError(f"start_area must be (xmin, ymin, xmax, ymax) or None, got {value!r}")
-                value = tuple(_real(name, v) for v in value)
+                    raise ValueError(f"start_area must be (xmin, ymin, xmax, ymax) or None, got {_shown(value)}")
+                value = tuple(check_real(name, v) for v in value)
         elif f.name == "obstacles":
             if not isinstance(value, (tuple, list)) or not all(isinstance(o, (Segment, Polygon)) for o in value):
-                raise ValueError(f"obstacles must be a tuple of Segment and Polygon objects, got {value!r}")
+                raise ValueError(f"obstacles must be a tuple of Segment and Polygon objects, got {_shown(value)}")
             value = tuple(value)
         else:  # a field added without a check is a bug, not a user error
             raise TypeError(f"no check for config field {group}.{f.name}")

@@ -4,12 +4,16 @@ A write goes to a temporary file in the destination's folder and is renamed over
 destination only once complete, so a crash never leaves a half-written file behind. A
 temporary name carries its writer's process id (``.NAME.tmpPID-XXXXXXXX``): the next write of
 the same destination removes those whose process is gone. Writes through a symbolic link
-update the link's target and keep the link.
+update the link's target and keep the link (a link to nothing yet: the target is created); a
+path through a symbolic link loop is refused (``resolve_path``) before anything is written. A write that fails for
+want of room (a full disk, a quota, a file size limit) ends in one ``OSError`` naming the
+destination, which stays as it was (``write_failure``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -26,6 +30,37 @@ from numpy.lib import format as npy_format
 
 MAX_NPZ_BYTES = 1 << 30
 """Largest total uncompressed size (declared in the zip directory) ``load_npz`` accepts: 1 GiB."""
+MAX_JSON_BYTES = 64 << 20
+"""Largest JSON document read: 64 MiB (a checkpoint's header holds a few kB to a few MB)."""
+MAX_JSON_DEPTH = 32
+"""Deepest nesting of lists and objects a JSON document may have (the project's own go 6 deep)."""
+NO_ROOM = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+"""Errors of a write that ran out of room: a full disk, a full quota, a file size limit."""
+
+
+def resolve_path(path: str | os.PathLike[str], what: str) -> Path:
+    """``path`` with symbolic links resolved (a link to a missing target resolves to the target);
+    ``ValueError`` naming ``what`` if a link on the way loops, or a part of it cannot be looked up."""
+    lexical = Path(path).absolute()
+    existing = next((p for p in (lexical, *lexical.parents) if os.path.lexists(p)), None)
+    if existing is not None:
+        try:
+            os.path.realpath(existing, strict=True)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise ValueError(f"{what} {path}: {existing} is a symbolic link loop") from None
+            if exc.errno != errno.ENOENT:  # ENOENT: a link to a target yet to be written
+                raise ValueError(f"{what} {path}: cannot resolve {existing} ({exc.strerror})") from None
+    return Path(os.path.realpath(path))
+
+
+def write_failure(exc: OSError, what: str, kept: str) -> OSError:
+    """A one-line ``OSError`` (same errno) for a write of ``what`` that failed with ``exc``: the reason,
+    the destination, and ``kept``, what survives (``"the previous checkpoint is intact"``)."""
+    reason = os.strerror(exc.errno) if exc.errno else str(exc)
+    error = OSError(f"{reason[:1].lower()}{reason[1:]} writing {what}; {kept}")
+    error.errno = exc.errno
+    return error
 
 
 def temp_prefix(name: str) -> str:
@@ -68,16 +103,23 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
     The temporary name keeps the destination's suffix, so writers that pick a format from
     the extension (OpenCV, ``np.savez``) behave as they would on the real name. A symbolic
-    link at ``path`` is followed: its target is replaced, the link stays.
+    link at ``path`` is followed: its target is replaced, the link stays. Running out of room
+    (``NO_ROOM``) in the block is one ``OSError`` naming ``path`` (``write_failure``).
     """
-    path = Path(os.path.realpath(path))
+    path = resolve_path(path, "output file")
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_orphans(path.parent, path.stem, path.suffix)
     fd, tmp_name = tempfile.mkstemp(prefix=temp_prefix(path.stem), suffix=path.suffix, dir=path.parent)
     os.close(fd)
     tmp = Path(tmp_name)
     try:
-        yield tmp
+        try:
+            yield tmp
+        except OSError as exc:
+            if exc.errno not in NO_ROOM:
+                raise
+            kept = f"the previous {path.name} is intact" if path.exists() else f"{path.name} was not written"
+            raise write_failure(exc, str(path), kept) from exc
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the usual permissions
@@ -95,8 +137,9 @@ def _existing_ancestor(path: Path) -> Path:
 
 
 def check_writable_folder(path: str | os.PathLike[str], what: str = "output folder") -> Path:
-    """``path`` (symlinks resolved) if a folder can be created or written there; else ``ValueError``."""
-    real = Path(os.path.realpath(path))
+    """``path`` (symlinks resolved) if a folder can be created or written there; else ``ValueError``
+    (also for a symbolic link loop, ``resolve_path``)."""
+    real = resolve_path(path, what)
     if real.exists() and not real.is_dir():
         raise ValueError(f"{what} {path} exists and is not a folder")
     ancestor = _existing_ancestor(real)
@@ -113,7 +156,7 @@ def check_writable_file(path: str | os.PathLike[str], suffix: str, what: str = "
     Refuses another extension, a folder or a device at ``path``, and a parent that cannot be
     created or written (the atomic write renames a temporary file in that folder).
     """
-    real = Path(os.path.realpath(path))
+    real = resolve_path(path, what)
     if Path(path).suffix.lower() != suffix or real.suffix.lower() != suffix:
         raise ValueError(f"{what} {path} must be a {suffix} file")
     if real.exists() and not real.is_file():
@@ -128,13 +171,49 @@ def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> None:
         tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n", encoding="utf-8")
 
 
-def read_json(path: str | os.PathLike[str]) -> Any:
-    """Read a JSON file, raising ``ValueError`` naming the file if it is not valid JSON."""
-    path = Path(path)
+def json_depth(value: Any) -> int:
+    """How deep lists and objects nest in a parsed JSON ``value`` (0 for a number or string)."""
+    deepest, level = 0, [(value, 0)]
+    while level:
+        item, depth = level.pop()
+        if isinstance(item, (dict, list)):
+            deepest = max(deepest, depth + 1)
+            level.extend((child, depth + 1) for child in (item.values() if isinstance(item, dict) else item))
+    return deepest
+
+
+def parse_json(text: str, source: str, valid: str = "valid JSON") -> Any:
+    """Parse JSON ``text``; ``ValueError`` naming ``source`` (``"SOURCE: not {valid} (why)"``) if it is not
+    valid JSON, holds an integer too long to read, is longer than ``MAX_JSON_BYTES`` characters or nests
+    deeper than ``MAX_JSON_DEPTH``."""
+    if len(text) > MAX_JSON_BYTES:
+        raise ValueError(f"{source}: not {valid} ({len(text)} characters, more than the limit of {MAX_JSON_BYTES})")
+    too_deep = f"{source}: not {valid} (lists and objects nested more than {MAX_JSON_DEPTH} deep)"
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        value = json.loads(text)
+    except RecursionError:
+        raise ValueError(too_deep) from None
+    except ValueError as exc:  # JSONDecodeError, and integers past Python's digit limit
+        raise ValueError(f"{source}: not {valid} ({exc})") from exc
+    if json_depth(value) > MAX_JSON_DEPTH:
+        raise ValueError(too_deep)
+    return value
+
+
+def read_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES) -> Any:
+    """Read a JSON file (``parse_json``); ``ValueError`` naming the file if it is not a regular file of at
+    most ``max_bytes`` bytes holding valid JSON."""
+    path = Path(path)
+    if path.exists() and not path.is_file():
+        raise ValueError(f"{path}: not a regular file")
+    size = path.stat().st_size
+    if size > max_bytes:
+        raise ValueError(f"{path}: {size} bytes, more than the limit of {max_bytes} for a JSON file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not a valid JSON file ({exc})") from exc
+    return parse_json(text, str(path), "a valid JSON file")
 
 
 def save_npz_atomic(path: str | os.PathLike[str], **arrays: np.ndarray) -> None:

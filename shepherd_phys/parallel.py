@@ -8,19 +8,22 @@ speed. Every agent receives the env's reward (Algorithm 2), and all agents end t
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.env import ShepherdEnv, check_action
 
 
 class ShepherdParallelEnv(ParallelEnv):
     """D dogs herding one flock, stepped together; wraps a :class:`~shepherd_phys.env.ShepherdEnv`.
 
-    ``infos[agent]`` is the env's ``info``; ``state()`` is the centralised observation.
+    ``infos[agent]`` is the env's ``info``; ``state()`` is the centralised observation. Each
+    agent's action is checked as the single env checks its own (``check_action``), with the
+    same message naming the agent.
     """
 
     metadata = {"name": "shepherd_phys_v0", **ShepherdEnv.metadata}
@@ -49,11 +52,16 @@ class ShepherdParallelEnv(ParallelEnv):
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
-            raise RuntimeError("step() after the episode ended; call reset()")
+            raise RuntimeError("Cannot call step() before reset() or after the episode ended; call reset()")
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict of agent name -> action, got {type(actions).__name__}")
         missing = sorted(set(self.agents) - set(actions))
         if missing:
             raise ValueError(f"actions lack agents {missing}")
-        joint = np.stack([np.asarray(actions[agent], dtype=np.float32) for agent in self.agents])
+        unknown = sorted(map(repr, set(actions) - set(self.agents)))
+        if unknown:
+            raise ValueError(f"actions name agents that are not acting: {unknown}; agents: {self.agents}")
+        joint = np.stack([check_action(actions[agent], (2,), f"actions[{agent!r}]") for agent in self.agents])
         obs, reward, terminated, truncated, info = self.env.step(joint.reshape(self.env.action_space.shape))
         agents = self.agents
         if terminated or truncated:

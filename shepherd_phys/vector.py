@@ -20,6 +20,8 @@ from gymnasium.vector.utils import batch_space
 from shepherd_phys.config import ShepherdConfig
 from shepherd_phys.env import (
     ShepherdEnv,
+    check_action,
+    check_seed,
     dog_velocity,
     episode_end,
     gcm_distance,
@@ -77,6 +79,9 @@ class ShepherdVectorEnv(VectorEnv):
     ``terminated = truncated = False``. ``pause(mask)`` stops stepping sub-envs until they
     are reset (``paused`` says which), for rollouts whose paddocks run out of episodes.
 
+    Actions, seeds and ``step`` before ``reset`` are refused as the single env refuses them
+    (``shepherd_phys.env.check_action``, ``check_seed``), with the same messages.
+
     ``info`` holds, per sub-env, the single env's keys as arrays (``success``,
     ``gcm_distance``, ``steps``, and ``contacts`` per kind), each with its ``_key`` mask.
     ``render()`` draws sub-env 0.
@@ -128,6 +133,7 @@ class ShepherdVectorEnv(VectorEnv):
         self._distance = np.zeros(num_envs)
         self._steps = np.zeros(num_envs, dtype=np.int64)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
+        self._was_reset = False  # step before the first reset is refused (a masked one counts)
         self.paused = np.zeros(num_envs, dtype=np.bool_)
         self._worlds: list[World] = [env.world for env in self._envs]
         self._spaces = _Spaces(num_envs, first.world, self._pos)
@@ -174,18 +180,21 @@ class ShepherdVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed if isinstance(seed, int) else None)  # the batch's own generator
-        if seed is None or isinstance(seed, int):
-            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = [check_seed(s) for s in seed]
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed list must have num_envs = {self.num_envs} entries, got {len(seeds)}")
+            seed = None
+        else:
+            seed = check_seed(seed)
+            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        super().reset(seed=seed)  # the batch's own generator
         options = dict(options or {})
         mask = self._reset_mask(options.pop("reset_mask", None))
         for i in np.flatnonzero(mask).tolist():
             self._reset_env(i, seeds[i], options or None)
         self._autoreset[mask] = False
+        self._was_reset = True
         self.paused = self.paused & ~mask
         _, self._distance = gcm_distance(self._z[:, : self._n], self._target_z)  # unchanged where not reset
         self.success = np.where(mask, False, self.success)
@@ -205,11 +214,9 @@ class ShepherdVectorEnv(VectorEnv):
         return mask
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        actions = np.asarray(actions, dtype=np.float64)
-        if actions.shape != (self.num_envs, 2):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
-        if not np.isfinite(actions).all():
-            raise ValueError(f"actions must be finite, got {actions[~np.isfinite(actions).all(axis=1)]}")
+        if not self._was_reset:
+            raise RuntimeError("Cannot call step() before reset()")
+        actions = np.asarray(check_action(actions, (self.num_envs, 2), "actions"), dtype=np.float64)
         n, task = self._n, self.config.task
         paused = self.paused
         resetting = self._autoreset & ~paused
@@ -244,12 +251,28 @@ class ShepherdVectorEnv(VectorEnv):
         return self._observation(), reward, terminated, truncated, self._info()
 
     def pause(self, mask: np.ndarray) -> None:
-        """Stop stepping the sub-envs ``mask`` (B,) selects, until a reset of them: a paused
-        sub-env keeps its state, draws nothing from its generator and does not autoreset;
-        ``step`` returns its last observation with reward 0 and ``terminated = truncated =
-        False``. For rollouts of a fixed number of episodes, whose paddocks run out of work
-        one by one."""
-        self.paused = self.paused | np.asarray(mask, dtype=np.bool_)
+        """Stop stepping the sub-envs ``mask`` selects (a bool array (B,), or sub-env indices in
+        [0, B)), until a reset of them: a paused sub-env keeps its state, draws nothing from its
+        generator and does not autoreset; ``step`` returns its last observation with reward 0
+        and ``terminated = truncated = False``. For rollouts of a fixed number of episodes,
+        whose paddocks run out of work one by one."""
+        b = self.num_envs
+        try:
+            values = np.asarray(mask)
+        except (ValueError, TypeError):  # ragged sequences
+            values = np.asarray(None)
+        if values.dtype == np.bool_ and values.shape == (b,):
+            selected = values
+        elif (
+            values.ndim <= 1
+            and (values.dtype.kind in "iu" or values.size == 0)
+            and np.all((values >= 0) & (values < b))
+        ):
+            selected = np.zeros(b, dtype=np.bool_)
+            selected[values.astype(np.intp)] = True
+        else:
+            raise ValueError(f"pause() takes a bool array of shape ({b},) or sub-env indices in [0, {b}), got {mask!r}")
+        self.paused = self.paused | selected
 
     def render(self) -> np.ndarray | None:
         """Sub-env 0 as the single env draws itself."""

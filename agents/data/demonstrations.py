@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from shepherd_phys.fileio import load_npz, save_npz_atomic
+from shepherd_phys.fileio import load_npz, parse_json, save_npz_atomic
 from shepherd_phys.rollout import Episode
 
 FORMAT = "shepherd-phys-demos"
@@ -176,10 +176,7 @@ class Demonstrations:
             raise ValueError(
                 f"{path}: metadata must be a 0-d unicode (JSON) array, got {meta_arr.dtype} {meta_arr.shape}"
             )
-        try:
-            metadata = json.loads(str(meta_arr))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: metadata is not valid JSON ({exc})") from exc
+        metadata = parse_json(str(meta_arr), f"{path}: metadata")
         try:
             demos = cls(**data, metadata=metadata)
             demos.env_config()

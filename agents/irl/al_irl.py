@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -66,17 +65,18 @@ import numpy as np
 import torch
 
 from agents.bc import BCConfig, train_bc
-from agents.checkpoint import has_checkpoint, load_checkpoint, save_checkpoint
+from agents.checkpoint import check_fits, checked_array, has_checkpoint, load_checkpoint, save_checkpoint
 from agents.data.demonstrations import Demonstrations
 from agents.irl.feature_expectations import feature_expectations, policy_feature_expectations
-from agents.irl.features import RBFFeatureMap
+from agents.irl.features import RBFFeatureMap, check_background_radius
 from agents.irl.projection import projection_init, projection_step
 from agents.irl.selection import SnapshotSelection, chosen_iteration
 from agents.logger import Logger, NullLogger
 from agents.rl.ddpg import DDPG, DDPGConfig
-from agents.rl.networks import Actor, ActorPolicy
+from agents.rl.networks import Actor, ActorPolicy, Critic
 from agents.rl.rewards import LinearFeatureReward, RewardFunction
 from agents.seeding import check_training_seed
+from shepherd_phys.config import check_real
 from shepherd_phys.fileio import write_json_atomic
 from shepherd_phys.layout import ObservationLayout
 from shepherd_phys.policies import RandomPolicy
@@ -183,12 +183,9 @@ class ALIRLConfig:
         for name in ("k", "max_iterations", "ddpg_steps", "mc_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"ALIRLConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if not (math.isfinite(self.selection_margin) and self.selection_margin >= 0):
-            raise ValueError(f"ALIRLConfig.selection_margin must be finite and >= 0, got {self.selection_margin}")
-        if not (math.isfinite(self.sigma_scale) and self.sigma_scale > 0):
-            raise ValueError(f"ALIRLConfig.sigma_scale must be finite and > 0, got {self.sigma_scale}")
-        if not (math.isfinite(self.background_radius) and self.background_radius >= 0):
-            raise ValueError(f"ALIRLConfig.background_radius must be finite and >= 0, got {self.background_radius}")
+        check_real("ALIRLConfig.selection_margin", self.selection_margin, lower=0.0)
+        check_real("ALIRLConfig.sigma_scale", self.sigma_scale, lower=0.0, strict=True)
+        check_background_radius(self.background_radius, "ALIRLConfig.background_radius")
         if self.background_radius > 0 and not self.normalised_features:
             raise ValueError("ALIRLConfig.background_radius needs normalised_features")
         if not self.background_feature and self.background_radius == 0:
@@ -477,13 +474,18 @@ def _stop_reason(
 
 def _load_state(out_dir: Path, cfg: ALIRLConfig) -> tuple[_State, RBFFeatureMap] | None:
     """The loop state and features of the AL-IRL checkpoint in ``out_dir`` (None if there is none);
-    ``ValueError`` if it was saved under another config (``max_iterations`` aside: a run may be extended)."""
+    ``ValueError`` if it was saved under another config (``max_iterations`` aside: a run may be extended),
+    or, naming the file, if any part is malformed: the features (``features.npz``, as ``cfg`` makes them),
+    the loop arrays (``irl.npz``: ``mus`` and ``thetas`` (n + 1, K'), ``t_history`` (n + 1,), ``mu_bar``
+    (K',), finite; K' features with the goal's), the history (n + 1 objects of finite statistics), the
+    wall time, and every actor and saved agent network (their shapes)."""
     if not has_checkpoint(out_dir):
         return None
     ckpt = load_checkpoint(out_dir, expected_kind="al-irl")
+    header, folder = ckpt.header_path, ckpt.header_path.parent
     try:  # a field added since the run was saved takes its default, which keeps the old behaviour
         saved = json.loads(json.dumps(ALIRLConfig.from_dict(ckpt.meta.get("config") or {}).to_dict()))
-    except (TypeError, ValueError, KeyError) as exc:
+    except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as exc:
         raise ValueError(
             f"{out_dir}: holds an AL-IRL run with an unreadable config ({exc}); use another --out"
         ) from exc
@@ -491,20 +493,55 @@ def _load_state(out_dir: Path, cfg: ALIRLConfig) -> tuple[_State, RBFFeatureMap]
     saved.pop("max_iterations"), wanted.pop("max_iterations")
     if saved != wanted:
         raise ValueError(f"{out_dir}: holds an AL-IRL run with a different config; use another --out")
-    irl = ckpt.arrays["irl"]
+    missing = sorted({"features", "irl"} - set(ckpt.arrays))
+    if missing:
+        raise ValueError(f"{header}: lists no {' or '.join(f'{name}.npz' for name in missing)}")
+    try:
+        fmap = RBFFeatureMap.from_arrays(ckpt.arrays["features"])
+    except ValueError as exc:
+        raise ValueError(f"{folder / 'features.npz'}: {exc}") from None
+    made = (fmap.k, fmap.normalised, fmap.background_radius, fmap.background_feature)
+    if made != (cfg.k, cfg.normalised_features, cfg.background_radius, cfg.background_feature):
+        raise ValueError(f"{folder / 'features.npz'}: not the feature map of this run's config")
+    history = ckpt.meta.get("history")
+    if not isinstance(history, list) or not history or not all(isinstance(s, dict) for s in history):
+        raise ValueError(f"{header}: history must be a non-empty list of JSON objects")
+    needed = ("distance", "success_rate", "mean_steps", "reward_per_action")  # the iteration line and choice read them
+    for i, stats in enumerate(history):
+        for key in dict.fromkeys((*needed, *(key for key in _SCALARS.values() if key in stats))):
+            check_real(f"{header}: history[{i}].{key}", stats.get(key))
+    n_features, n = fmap.n_features + cfg.goal_feature, len(history)
+    irl, where = ckpt.arrays["irl"], folder / "irl.npz"
+    mus = checked_array(irl, "mus", (n, n_features), where)
+    thetas = checked_array(irl, "thetas", (n, n_features), where)
+    t_history = checked_array(irl, "t_history", (n,), where)
+    mu_bar = checked_array(irl, "mu_bar", (n_features,), where)
+    network = ckpt.meta["network"]
+    sizes = (network["obs_dim"], network["act_dim"], network["hidden"], network["obs_scale"])
+    if len(fmap.mean) != sizes[0]:
+        raise ValueError(f"{folder / 'features.npz'}: its states are not the network's {sizes[0]} numbers")
+    actors = [ckpt.tensors.get(f"actor_{i}") for i in range(1, n)]
     agent_state = {k[len("last_") :]: v for k, v in ckpt.tensors.items() if k.startswith("last_")} or None
+    names = ("actor", "critic", "actor_target", "critic_target")
+    if agent_state is not None and sorted(agent_state) != sorted(names):
+        raise ValueError(f"{header}: the saved agent must be last_{', last_'.join(names)}.pt")
+    with torch.random.fork_rng(devices=[]):  # scratch networks to check shapes: leave torch's generator be
+        for i, actor in enumerate(actors, start=1):
+            check_fits(Actor(*sizes), actor, folder / f"actor_{i}.pt")
+        for name, sd in (agent_state or {}).items():
+            check_fits((Actor if "actor" in name else Critic)(*sizes), sd, folder / f"last_{name}.pt")
     state = _State(
-        mus=list(irl["mus"]),
-        thetas=list(irl["thetas"]),
-        t=[float(v) for v in irl["t_history"]],
-        mu_bar=irl["mu_bar"],
-        stats=list(ckpt.meta["history"]),
+        mus=list(mus),
+        thetas=list(thetas),
+        t=[float(v) for v in t_history],
+        mu_bar=mu_bar,
+        stats=history,
         margin=cfg.selection_margin,
-        actors=[None] + [ckpt.tensors.get(f"actor_{i}") for i in range(1, len(ckpt.meta["history"]))],
+        actors=[None, *actors],
         agent_state=agent_state,
-        wall_time=float(ckpt.meta["wall_time"]),
+        wall_time=check_real(f"{header}: wall_time", ckpt.meta.get("wall_time"), lower=0.0),
     )
-    return state, RBFFeatureMap.from_arrays(ckpt.arrays["features"])
+    return state, fmap
 
 
 _SCALARS = {  # al_irl/<tag> <- an iteration's statistic, logged where present

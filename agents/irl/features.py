@@ -20,16 +20,31 @@ demonstrated states of its nearest centre. With a ``background_radius`` r the no
 has one more component, a constant ``exp(-r^2 / 2)`` (a Gaussian at r sigma): the state's share
 of "far from every centre", near 0 on states within a sigma of a centre and near 1 beyond r + 1
 sigma (the mixture models' uniform background class). That share is an extra, last feature, or,
-without ``background_feature``, dropped, so that far states get features near 0.
+without ``background_feature``, dropped, so that far states get features near 0. The radius is at
+most ``MAX_BACKGROUND_RADIUS``, where ``exp(-r^2 / 2)`` is still a normal float.
 """
 
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial.distance import pdist
 from sklearn.cluster import KMeans
+
+from shepherd_phys.config import check_real
+
+MAX_BACKGROUND_RADIUS = math.floor(math.sqrt(-2.0 * math.log(sys.float_info.min)))
+"""Largest background radius, in sigma: 37, the last whole r at which the background's Gaussian
+``exp(-r^2 / 2)`` is a normal float64 (beyond it, it is 0 and the background would mean nothing)."""
+
+
+def check_background_radius(value: Any, name: str = "background_radius") -> float:
+    """``value`` as a background radius in [0, ``MAX_BACKGROUND_RADIUS``]; ``ValueError`` naming ``name`` if not."""
+    return check_real(name, value, lower=0.0, upper=MAX_BACKGROUND_RADIUS)
 
 
 def rbf_sigma(centres: np.ndarray) -> float:
@@ -71,9 +86,8 @@ class RBFFeatureMap:
             object.__setattr__(self, "obs_shape", (len(self.mean),))
         if int(np.prod(self.obs_shape)) != len(self.mean):
             raise ValueError(f"observation shape {self.obs_shape} does not hold {len(self.mean)} numbers")
-        r = self.background_radius
-        if not (np.isfinite(r) and r >= 0.0):
-            raise ValueError(f"background_radius must be finite and >= 0, got {r}")
+        r = check_background_radius(self.background_radius)
+        object.__setattr__(self, "background_radius", r)
         if r > 0.0 and not self.normalised:
             raise ValueError("a background component needs a normalised feature map")
         if not self.background_feature and r == 0.0:

@@ -48,6 +48,7 @@ from agents.rl.networks import OBS_SCALE, Actor, ActorPolicy, Critic, MLPKernel,
 from agents.rl.replay import ReplayMemory
 from agents.rl.rewards import EnvReward, RewardFunction
 from agents.seeding import check_training_seed
+from shepherd_phys.config import check_int, check_real
 
 PLAIN_DDPG: dict[str, Any] = {
     "n_envs": 1,
@@ -686,46 +687,52 @@ class DDPG:
         reward_fn: RewardFunction | None = None,
         env_fn: Callable[[], Any] | None = None,
     ) -> DDPG:
-        """Rebuild an agent from ``save`` output, ready to ``learn`` on (resume)."""
+        """Rebuild an agent from ``save`` output, ready to ``learn`` on (resume). Every part is checked
+        first (config, counters, generator states, log, optimizer states, replay memory): ``ValueError``
+        naming the file at fault."""
         ckpt = load_checkpoint(directory, expected_kind="ddpg")
+        header = ckpt.header_path
         try:
             cfg = DDPGConfig.from_dict(ckpt.meta["ddpg_config"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{ckpt.header_path}: invalid ddpg_config ({exc})") from exc
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"{header}: invalid ddpg_config ({exc})") from exc
+        counters = _saved_counters(ckpt.meta.get("counters"), cfg, header)
+        train_log = _saved_train_log(ckpt.meta.get("train_log"), header)
         try:
             env_config = ckpt.env_config() if env_fn is None else None
             agent = cls(env_config, cfg, reward_fn, env_fn=env_fn)
+            ckpt.check_sizes(agent.obs_dim, agent.act_dim, "its env")
             for name in agent._network_names():
                 getattr(agent, name).module.load_state_dict(ckpt.tensors[name])
-            agent.actor_opt.load_state_dict(ckpt.tensors["actor_optimizer"])
-            agent.critic_opt.load_state_dict(ckpt.tensors["critic_optimizer"])
+            optimizers = {"actor_optimizer": agent.actor_opt, "critic_optimizer": agent.critic_opt}
             if agent.critic2_opt is not None:
-                agent.critic2_opt.load_state_dict(ckpt.tensors["critic2_optimizer"])
-            counters = ckpt.meta["counters"]
-            agent.global_step, agent.updates = int(counters["global_step"]), int(counters["updates"])
-            agent.episodes = int(counters["episodes"])
-            if "episode_seeds" in counters:
-                agent.episodes_started = int(counters["episodes_started"])
-                seeds, lengths = list(counters["episode_seeds"]), list(counters["episode_lengths"])
-            else:  # written before n_envs: one env and the length of its unfinished episode
-                length = int(counters.get("episode_in_progress", 0))
-                agent.episodes_started = agent.episodes + (length > 0)
-                seeds, lengths = ([cfg.seed + agent.episodes], [length]) if length else ([], [])
-            agent.rng.bit_generator.state = ckpt.meta["rng"]["explore"]
-            agent.replay.rng.bit_generator.state = ckpt.meta["rng"]["replay"]
-            if "target_noise" in ckpt.meta["rng"]:
-                agent.noise_rng.bit_generator.state = ckpt.meta["rng"]["target_noise"]
-            agent.log = TrainLog(**ckpt.meta["train_log"])
-            if "replay" in ckpt.arrays:
-                agent.replay.load_state_arrays(ckpt.arrays["replay"])
-                if seeds:
-                    try:
-                        agent._restore_episodes([int(s) for s in seeds], [int(n) for n in lengths])
-                    except ValueError as exc:
-                        raise ValueError(f"{ckpt.header_path}: {exc}") from exc
+                optimizers["critic2_optimizer"] = agent.critic2_opt
+            for name, optimizer in optimizers.items():
+                _load_adam(optimizer, ckpt.tensors[name], header.parent / f"{name}.pt")
         except (KeyError, TypeError, RuntimeError) as exc:
-            header = Path(directory) / "checkpoint.json"
             raise ValueError(f"{header}: incomplete or inconsistent DDPG checkpoint ({exc!r})") from exc
+        agent.global_step, agent.updates = counters["global_step"], counters["updates"]
+        agent.episodes, agent.episodes_started = counters["episodes"], counters["episodes_started"]
+        rng = ckpt.meta.get("rng")
+        generators = {"explore": agent.rng, "replay": agent.replay.rng, "target_noise": agent.noise_rng}
+        for key, generator in generators.items():
+            if key == "target_noise" and isinstance(rng, dict) and key not in rng:
+                continue  # written before target-policy smoothing
+            try:
+                generator.bit_generator.state = rng[key]
+            except (KeyError, TypeError, ValueError, OverflowError) as exc:
+                raise ValueError(f"{header}: rng.{key} is not a saved generator state ({exc!r})") from None
+        agent.log = train_log
+        if "replay" in ckpt.arrays:
+            try:
+                agent.replay.load_state_arrays(ckpt.arrays["replay"])
+            except ValueError as exc:
+                raise ValueError(f"{header.parent / 'replay.npz'}: {exc}") from None
+            if counters["seeds"]:
+                try:
+                    agent._restore_episodes(counters["seeds"], counters["lengths"])
+                except ValueError as exc:
+                    raise ValueError(f"{header}: {exc}") from exc
         return agent
 
     def _restore_episodes(self, seeds: list[int], lengths: list[int]) -> None:
@@ -794,3 +801,77 @@ def load_actor(directory: str | Path, expected_kind: str | None = None, tensor: 
     except RuntimeError as exc:
         raise ValueError(f"{Path(directory) / f'{tensor}.pt'}: does not match the network block ({exc})") from exc
     return actor
+
+
+# -- checks of a saved agent (``DDPG.load``) --------------------------------------------------------
+
+
+def _saved_counters(counters: Any, cfg: DDPGConfig, header: Path) -> dict[str, Any]:
+    """The ``counters`` block of a DDPG checkpoint as ints (``seeds`` and ``lengths``: the unfinished
+    episodes); ``ValueError`` naming ``header`` unless each is a non-negative integer."""
+    if not isinstance(counters, dict):
+        raise ValueError(f"{header}: counters must be a JSON object, got {type(counters).__name__}")
+
+    def count(key: str, default: Any = None) -> int:
+        return check_int(f"{header}: counters.{key}", counters.get(key, default), 0)
+
+    def counts(key: str) -> list[int]:
+        values = counters.get(key)
+        if not isinstance(values, list) or len(values) > cfg.n_envs:
+            raise ValueError(f"{header}: counters.{key} must be a list of at most {cfg.n_envs} integers")
+        return [check_int(f"{header}: counters.{key}", v, 0) for v in values]
+
+    out = {key: count(key) for key in ("global_step", "updates", "episodes")}
+    if "episode_seeds" in counters:
+        out["episodes_started"] = count("episodes_started")
+        out["seeds"], out["lengths"] = counts("episode_seeds"), counts("episode_lengths")
+    else:  # written before n_envs: one env and the length of its unfinished episode
+        length = count("episode_in_progress", 0)
+        out["episodes_started"] = out["episodes"] + (length > 0)
+        out["seeds"], out["lengths"] = ([cfg.seed + out["episodes"]], [length]) if length else ([], [])
+    if out["episodes"] > out["episodes_started"]:
+        raise ValueError(f"{header}: counters.episodes ({out['episodes']}) exceeds episodes_started")
+    return out
+
+
+def _saved_train_log(data: Any, header: Path) -> TrainLog:
+    """The ``train_log`` block of a DDPG checkpoint; ``ValueError`` naming ``header`` unless its lists
+    hold one finite number (bool for successes) per finished episode, and ``steps`` and ``wall_time``
+    are non-negative."""
+    fields = {f.name for f in dataclasses.fields(TrainLog)}
+    if not isinstance(data, dict) or not set(data) <= fields:
+        raise ValueError(f"{header}: train_log must be a JSON object with keys among {sorted(fields)}")
+    where = f"{header}: train_log"
+    returns = [check_real(f"{where}.episode_returns", v) for v in _list(data, "episode_returns", where)]
+    lengths = [check_int(f"{where}.episode_lengths", v, 0) for v in _list(data, "episode_lengths", where)]
+    seeds = [check_int(f"{where}.episode_seeds", v, 0) for v in _list(data, "episode_seeds", where)]
+    successes = _list(data, "episode_successes", where)
+    if not all(isinstance(v, bool) for v in successes):
+        raise ValueError(f"{where}.episode_successes must hold true or false")
+    if not len(returns) == len(lengths) == len(successes) or len(seeds) not in (0, len(returns)):
+        raise ValueError(f"{where}: its episode lists differ in length")
+    steps = check_int(f"{where}.steps", data.get("steps", 0), 0)
+    wall_time = check_real(f"{where}.wall_time", data.get("wall_time", 0.0), lower=0.0)
+    return TrainLog(returns, lengths, successes, seeds, steps, wall_time)
+
+
+def _list(data: dict[str, Any], key: str, where: str) -> list[Any]:
+    values = data.get(key, [])
+    if not isinstance(values, list):
+        raise ValueError(f"{where}.{key} must be a list, got {type(values).__name__}")
+    return values
+
+
+def _load_adam(optimizer: FlatAdam, state: dict[str, Any], path: Path) -> None:
+    """Restore a ``FlatAdam`` state; ``ValueError`` naming ``path`` unless its moments have the optimizer's
+    shape and its step count is a non-negative integer."""
+    for key in ("exp_avg", "exp_avg_sq"):
+        value = state.get(key)
+        expected = getattr(optimizer, key).shape
+        if not torch.is_tensor(value) or value.shape != expected:
+            got = tuple(value.shape) if torch.is_tensor(value) else type(value).__name__
+            raise ValueError(f"{path}: {key} must be a tensor of shape {tuple(expected)}, got {got}")
+    steps = state.get("steps")
+    if not torch.is_tensor(steps) or steps.numel() != 1 or steps.is_floating_point() or int(steps) < 0:
+        raise ValueError(f"{path}: steps must be one non-negative integer, got {steps!r}")
+    optimizer.load_state_dict(state)

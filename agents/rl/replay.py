@@ -7,6 +7,11 @@ import torch
 
 from agents.rl.rewards import RewardFunction
 
+MAX_ABS_REWARD = 1e6
+"""Largest |env reward| a loaded replay memory may hold (ShepherdPhys pays at most 10.1 a step)."""
+_KINDS = {"next_offset": "iu"}
+"""numpy dtype kinds a saved array may have: integers for ``next_offset``, numbers for the rest."""
+
 
 class ReplayMemory:
     """Fixed-capacity FIFO memory of (obs, action, env_reward, next_obs, terminated).
@@ -144,18 +149,55 @@ class ReplayMemory:
         return arrays
 
     def load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        """Restore what ``state_arrays`` produced; ``ValueError`` if shapes do not fit. A memory
-        saved without ``next_offset`` (before n-step returns) gets offsets of 1."""
-        pos, size = (int(v) for v in arrays["pointer"])
-        if not (0 <= size <= self.capacity and 0 <= pos < self.capacity):
-            raise ValueError(f"replay pointer {pos}/{size} does not fit capacity {self.capacity}")
+        """Restore what ``state_arrays`` produced, once it is checked: its keys, the ring pointer
+        (``pos`` = ``size`` until the ring is full), each array's dtype and shape, finite values, actions in
+        [-1, 1], |env rewards| <= ``MAX_ABS_REWARD``, ``terminated`` 0 or 1, offsets in 1..capacity;
+        ``ValueError`` naming the array otherwise, with the memory unchanged. A memory saved without
+        ``next_offset`` (before n-step returns) gets offsets of 1."""
         fields = {**self._fields(), "next_offset": self.next_offset}
+        missing = sorted({*fields, "pointer"} - {"next_offset"} - set(arrays))
+        unexpected = sorted(set(arrays) - {*fields, "pointer"})
+        if missing or unexpected:
+            raise ValueError(f"replay arrays missing {missing}, unexpected {unexpected}")
+        pointer = np.asarray(arrays["pointer"])
+        if pointer.shape != (2,) or pointer.dtype.kind not in "iu":
+            raise ValueError(
+                f"replay array 'pointer' must be 2 integers (pos, size), got {pointer.dtype} {pointer.shape}"
+            )
+        pos, size = (int(v) for v in pointer)
+        if not (0 <= size <= self.capacity and 0 <= pos < self.capacity and (pos == size or size == self.capacity)):
+            raise ValueError(f"replay pointer {pos}/{size} does not fit capacity {self.capacity}")
         saved_arrays = {"next_offset": np.ones(size, np.int64), **arrays}
+        staged = {}
         for name, array in fields.items():
-            saved = saved_arrays[name]
-            if saved.shape != (size,) + array.shape[1:]:
-                raise ValueError(f"replay array {name!r} has shape {saved.shape}, expected {(size,) + array.shape[1:]}")
-            array[:size] = saved
-        if (self.next_offset[:size] < 1).any():
-            raise ValueError("replay array 'next_offset' must hold offsets >= 1")
+            saved = np.asarray(saved_arrays[name])
+            shape = (size,) + array.shape[1:]
+            if saved.shape != shape or saved.dtype.kind not in _KINDS.get(name, "biuf"):
+                raise ValueError(
+                    f"replay array {name!r} is {saved.dtype} {saved.shape}, expected numbers of shape {shape}"
+                )
+            with np.errstate(over="ignore"):  # numbers past float32's range become inf, refused below
+                values = saved.astype(array.dtype)
+            problem = _problem(name, saved if name == "next_offset" else values, self.capacity)
+            if problem:
+                raise ValueError(f"replay array {name!r} {problem}")
+            staged[name] = values
+        for name, values in staged.items():
+            fields[name][:size] = values
         self.pos, self.size = pos, size
+
+
+def _problem(name: str, values: np.ndarray, capacity: int) -> str | None:
+    """What is wrong with the values of the saved replay array ``name`` (None: nothing)."""
+    if name == "next_offset":
+        ok = ((values >= 1) & (values <= capacity)).all()
+        return None if ok else f"must hold offsets in 1..{capacity}"
+    if not np.isfinite(values).all():
+        return "holds NaN or infinite values"
+    if name == "actions" and (np.abs(values) > 1).any():
+        return f"holds actions outside [-1, 1] (up to {float(np.abs(values).max()):g})"
+    if name == "env_rewards" and (np.abs(values) > MAX_ABS_REWARD).any():
+        return f"holds rewards beyond +-{MAX_ABS_REWARD:g} (up to {float(np.abs(values).max()):g})"
+    if name == "terminated" and not np.isin(values, (0.0, 1.0)).all():
+        return "must hold 0 or 1"
+    return None
