@@ -439,15 +439,15 @@ def evaluate(args: argparse.Namespace) -> int:
 
 
 def reproduce(args: argparse.Namespace) -> int:
-    """``shepherd-phys reproduce [--out renders/reproduce] [--quick] [--seeds K] [--workers N]
-    [--address HEAD:PORT] [--demos SOURCE] [--set FIELD=VALUE ...]``: every row learns and is tested
+    """``shepherd-phys reproduce [--out renders/reproduce] [--quick] [--seeds K] [--rows ROW ...] [--workers N]
+    [--address HEAD:PORT] [--demos SOURCE] [--preset open|gate] [--set FIELD=VALUE ...]``: every row learns and is tested
     in the world of the demonstrations, recorded with the ``--set`` settings (or checked against them)."""
     import dataclasses
 
     from agents.checkpoint import check_checkpoint_dir
     from agents.evaluation.report import bar_checks
     from agents.evaluation.reproduce import reproduce as run_reproduce
-    from agents.evaluation.rows import LEARNED, QUICK, ReproduceConfig, checkpoint_dir
+    from agents.evaluation.rows import LEARNED, QUICK, ReproduceConfig, checkpoint_dir, task_seeds
     from agents.evaluation.seed_stats import format_interval
     from shepherd_phys.settings import world_config
 
@@ -458,9 +458,10 @@ def reproduce(args: argparse.Namespace) -> int:
         cfg,
         world=settings,
         **{k: v for k, v in (("seeds", args.seeds), ("workers", args.workers)) if v is not None},
+        **({"rows": tuple(args.rows)} if args.rows else {}),
     )
     for key in LEARNED:  # before any task runs, not when the first checkpoint is saved
-        for s in range(cfg.seeds):
+        for s in task_seeds(key, cfg):
             check_checkpoint_dir(checkpoint_dir(out, key, s))
     command = " ".join(
         [
@@ -468,6 +469,8 @@ def reproduce(args: argparse.Namespace) -> int:
             f"--out {args.out}",
             *(["--quick"] if args.quick else []),
             *([f"--seeds {args.seeds}"] if args.seeds else []),
+            *([f"--preset {args.preset}"] if args.preset else []),
+            *([f"--rows {' '.join(args.rows)}"] if args.rows else []),
             *([f"--demos {args.demos}"] if args.demos else []),
             *(f"--set {shlex.quote(item)}" for item in args.set),
         ]

@@ -217,6 +217,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="train every learned row with training seeds 0..K-1 (default 5; --quick: 2)",
     )
+    p.add_argument(
+        "--rows",
+        nargs="+",
+        default=None,
+        metavar="ROW",
+        help="run only these rows of Table III (demonstrator strombom bc bc-library ddpg ddpg-paper al-irl "
+        "al-irl-pure; the demonstrator always runs; default: all)",
+    )
+    p.add_argument("--preset", default=None, help="world preset of the demonstrations: open | gate (default open)")
     p.add_argument("--workers", type=count, default=None, help="Ray workers, tasks at once (default: one per core)")
     p.add_argument(
         "--address", default=None, metavar="HEAD:PORT", help="run the tasks on this Ray cluster (a trusted network)"

@@ -59,7 +59,9 @@ TARGETS = {
     "floor_ratio": 1.5,
     "minutes_per_seed": 8.0,
 }
-"""The bar a reproduce run is held to (issues 8, 17 and 18), judged over training seeds."""
+"""The bar a reproduce run in the open paddock is held to (issues 8, 17 and 18), judged over training seeds."""
+GATE_TARGETS = {"demonstrator_success": 0.95, "hybrid_success": 0.95, "ddpg_success": 0.90}
+"""The bar behind the ``gate`` fence (issue 19): success rates, the hybrid's IQM also at most the demonstrator's steps."""
 
 EXACT_NOTE = (
     "Exact rows (the demonstrator and the Strömbom heuristic) are simulator replays: bit for bit the same on "
@@ -148,12 +150,50 @@ def _steps_ratio_check(name: str, row: dict[str, Any], ratio: float, demo_steps:
     return _steps_check(name, row, bound, f"{ratio:.2f} × the demonstrator's ({bound:.1f})")
 
 
+def _success_check(name: str, row: dict[str, Any], bound: float) -> tuple[str, bool, str]:
+    """IQM success over seeds ≥ ``bound``."""
+    return (
+        f"{name}: IQM success ≥ {100 * bound:.0f} %",
+        row["stats"]["success_rate"]["iqm"][0] >= bound,
+        _iqm(row, "success_rate", 0, percent=True),
+    )
+
+
+def gate_checks(rows: dict[str, dict[str, Any]]) -> list[tuple[str, bool, str]]:
+    """The targets behind the ``gate`` fence (``GATE_TARGETS``)."""
+    tg = GATE_TARGETS
+    test = rows["demonstrator"]["runs"][0]["test"]
+    checks = [
+        (
+            f"demonstrator: success ≥ {100 * tg['demonstrator_success']:.0f} %",
+            test["success_rate"] >= tg["demonstrator_success"],
+            f"{100 * test['success_rate']:.0f} %, {test['mean_steps']:.1f} ± {test['std_steps']:.1f} steps",
+        )
+    ]
+    if "ddpg" in rows:
+        checks.append(_success_check("DDPG (env reward)", rows["ddpg"], tg["ddpg_success"]))
+    if "al-irl" in rows:
+        row, demo_steps = rows["al-irl"], test["mean_steps"]
+        checks.append(_success_check("hybrid AL-IRL", row, tg["hybrid_success"]))
+        checks.append(
+            (
+                f"hybrid AL-IRL: IQM steps ≤ the demonstrator's ({demo_steps:.1f})",
+                row["stats"]["mean_steps"]["iqm"][0] <= demo_steps,
+                _iqm(row),
+            )
+        )
+    return checks
+
+
 def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
-    """Each target of the bar: (claim, met, measured), judged on the distribution over training seeds."""
+    """Each target of the bar: (claim, met, measured), judged on the distribution over training seeds;
+    behind the ``gate`` fence, ``gate_checks`` and the time budget."""
     rows = _rows(results)
     demo = rows.get("demonstrator")
     if demo is None:
         return []
+    if results["env_config"].get("preset") == "gate":
+        return gate_checks(rows) + [_time_check(results)]
     tg = TARGETS
     demo_steps = demo["stats"]["mean_steps"]["mean"][0]
     test = demo["runs"][0]["test"]
@@ -205,18 +245,21 @@ def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
     if floors:
         median = sorted(floors)[len(floors) // 2]
         checks.append((f"noise floor ≤ {tg['floor']:g} (median over seeds)", median <= tg["floor"], f"{median:.2f}"))
+    return [*checks, _time_check(results)]
+
+
+def _time_check(results: dict[str, Any]) -> tuple[str, bool, str]:
+    """The run within ``TARGETS["minutes_per_seed"]`` per training seed (not judged on a resumed run)."""
+    tg = TARGETS
     seeds = len(results["training_seeds"])
     limit = 60 * tg["minutes_per_seed"] * seeds
     resumed = results.get("resumed_tasks", 0)
-    checks.append(
-        (
-            f"reproduce within {tg['minutes_per_seed']:g} minutes per training seed ({limit / 60:g} min for {seeds})",
-            results["wall_seconds"] <= limit and resumed == 0,
-            f"{results['wall_seconds'] / 60:.1f} min on {results.get('workers')} worker(s)"
-            + (f", not judged: {resumed} tasks were finished by an earlier call" if resumed else ""),
-        )
+    return (
+        f"reproduce within {tg['minutes_per_seed']:g} minutes per training seed ({limit / 60:g} min for {seeds})",
+        results["wall_seconds"] <= limit and resumed == 0,
+        f"{results['wall_seconds'] / 60:.1f} min on {results.get('workers')} worker(s)"
+        + (f", not judged: {resumed} tasks were finished by an earlier call" if resumed else ""),
     )
-    return checks
 
 
 def _table(rows: list[tuple[str, dict[str, Any]]]) -> str:

@@ -73,6 +73,8 @@ class ReproduceConfig:
     world: dict[str, Any] = field(default_factory=dict)
     """World settings (``shepherd_phys.settings``) the demonstrations are recorded in; every row learns
     and is tested in the demonstrations' world."""
+    rows: tuple[str, ...] = tuple(row.key for row in ROWS)
+    """The rows to run (keys of ``ROW``); the demonstrator always runs, since every ratio target is to it."""
 
     def __post_init__(self) -> None:
         for name, low in (("seeds", 1), ("demo_episodes", 1), ("test_episodes", 1), ("demo_seed", 0), ("workers", 0)):
@@ -81,6 +83,11 @@ class ReproduceConfig:
                 raise ValueError(f"ReproduceConfig.{name} must be an integer >= {low}, got {value!r}")
         if self.seeds > MAX_TRAINING_SEED + 1:
             raise ValueError(f"ReproduceConfig.seeds must be at most {MAX_TRAINING_SEED + 1}, got {self.seeds}")
+        unknown = [key for key in self.rows if key not in ROW]
+        if unknown or not self.rows:
+            raise ValueError(f"ReproduceConfig.rows: no row {unknown or '(none given)'}; rows: {', '.join(ROW)}")
+        if "demonstrator" not in self.rows:
+            object.__setattr__(self, "rows", ("demonstrator", *self.rows))
 
 
 QUICK = ReproduceConfig(
@@ -143,5 +150,8 @@ def checkpoint_dir(out: Path, key: str, seed: int) -> Path:
 
 
 def task_seeds(key: str, cfg: ReproduceConfig) -> list[int]:
-    """The training seeds of a row: 0..K-1 for a learned row, [0] for an exact one."""
+    """The training seeds of a row: 0..K-1 for a learned row, [0] for an exact one; none for a row
+    the run leaves out (``ReproduceConfig.rows``)."""
+    if key not in cfg.rows:
+        return []
     return list(range(cfg.seeds)) if ROW[key].kind is not None else [0]
