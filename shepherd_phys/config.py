@@ -481,14 +481,41 @@ MASS_RATIO = (0.01, 4.0)
 """Accepted range of dog_mass / sheep_mass (the default is 25 / 60); checked by the property tests."""
 
 
-def max_substep_motion(cfg: ShepherdConfig) -> float:
-    """The furthest any body can move in one physics substep.
+def bounce_gain(cfg: ShepherdConfig, substeps: int | None = None) -> float:
+    """How many times the fastest desired speed V a body can reach through bounces within one env
+    step of ``substeps`` substeps (default: the config's).
 
-    Bodies move at most at their desired speed; a contact can speed a body up by at most
-    (1 + elasticity) times the fastest speed (a bounce off a faster body).
+    Along a contact's normal (the direction that drives a body into what it touches): every step
+    starts with each body at its desired speed, at most V, and pymunk parts a touching pair at e
+    (the elasticity) times the speed they met at. A body of mass m met head-on by one of mass
+    M >= m, at speeds u and w, leaves at (1 + e) mu w + q u, where mu = M / (M + m) and
+    q = (1 + e) mu - 1; off a static wall it leaves at e u. Heavier bodies are taken to stay at V:
+    a bounce changes a heavier body's speed by (1 + e) m / (M + m) of their difference only (in a
+    dog of a hundredth of a sheep's mass bounced between two sheep at e = 0.9, the sheep reached
+    1.1 V and the dog 6.3 V, against a bound of 15.8 V; tests/test_fences.py). A body at rest
+    struck by a faster one leaves at (1 + e) V at most: the floor, 1 + e. If q <= 0 (equal
+    masses, or e <= m / M) no bounce takes anybody past that. If q > 0, a light body struck
+    again in every substep by heavier ones coming at V (a dog bounced back and forth between two
+    sheep closing in) leaves the k-th bounce at u_k = (1 + e) mu V + q u_(k-1), u_0 = V, so after
+    S substeps u_S = V (x - (x - 1) q^S), with x = (1 + e) mu / (1 - q) the limit (q < 1).
+    Masses are taken at most 1 / MASS_RATIO[0] apart, the most ``validate`` accepts. Without body
+    contacts only walls bounce a body: the floor.
     """
+    e, steps = cfg.physics.elasticity, cfg.physics.substeps if substeps is None else substeps
+    lighter = max(min(cfg.sheep.mass, cfg.dog.mass) / max(cfg.sheep.mass, cfg.dog.mass), MASS_RATIO[0])
+    a = (1.0 + e) / (1.0 + lighter)  # (1 + e) mu
+    if not cfg.physics.contacts or a <= 1.0:
+        return 1.0 + e
+    q = a - 1.0
+    limit = a / (1.0 - q)
+    return max(1.0 + e, limit - (limit - 1.0) * q**steps)
+
+
+def max_substep_motion(cfg: ShepherdConfig) -> float:
+    """The furthest any body can move in one physics substep: its desired speed, at most the
+    fastest, sped up by bounces (``bounce_gain``), over the substeps."""
     fastest = max(cfg.sheep.speed, cfg.dog.speed)
-    return (1.0 + cfg.physics.elasticity) * fastest / cfg.physics.substeps
+    return bounce_gain(cfg) * fastest / cfg.physics.substeps
 
 
 def check_substep_motion(cfg: ShepherdConfig) -> None:
@@ -496,8 +523,9 @@ def check_substep_motion(cfg: ShepherdConfig) -> None:
 
     pymunk detects a contact only once shapes overlap, so a body sinks into a wall by up to
     its motion per substep, plus the contact slop, before it is stopped. Keeping that below
-    the smallest body radius keeps every body's centre on its own side of every wall,
-    obstacle and body: no tunnelling, whatever the wall thickness.
+    the smallest body radius keeps a body's centre on its own side of what it meets, whatever
+    the wall thickness (a crowd can still press one through a wall or fence: the world puts it
+    back, ``World._keep_sides``).
     """
     motion = max_substep_motion(cfg)
     smallest = min(cfg.sheep.radius, cfg.dog.radius)
@@ -505,13 +533,22 @@ def check_substep_motion(cfg: ShepherdConfig) -> None:
     if motion > allowed:
         fastest = "dog_speed" if cfg.dog.speed >= cfg.sheep.speed else "sheep_speed"
         speed = max(cfg.sheep.speed, cfg.dog.speed)
-        needed = (1.0 + cfg.physics.elasticity) * speed / allowed
+        # Enough substeps (the gain never passes its limit), then bisected down: bounce_gain(S) / S
+        # never grows with S (a concave gain over S substeps). Past 2**53, just the first estimate.
+        enough = bounce_gain(cfg, 2**53) * speed / allowed
+        needed: float = enough
+        if enough < 2**53:
+            low, high = 1, math.ceil(enough)
+            while low < high:
+                mid = (low + high) // 2
+                low, high = (low, mid) if bounce_gain(cfg, mid) * speed / mid <= allowed else (mid + 1, high)
+            needed = low
         radius = "sheep_radius" if cfg.sheep.radius <= cfg.dog.radius else "dog_radius"
         raise ValueError(
             f"{fastest}={speed:g} with elasticity={cfg.physics.elasticity:g} and substeps={cfg.physics.substeps} "
             f"moves a body up to {motion:.3g} per physics substep, more than {allowed:.3g} (the smallest body "
             f"radius, {radius}={smallest:g}, less the contact slop {contact_slop(cfg):.3g}), so bodies could pass "
-            f"through walls; use substeps >= {math.ceil(needed):.6g} or a lower speed"
+            f"through walls; use substeps >= {needed:.6g} or a lower speed"
         )
 
 

@@ -18,6 +18,7 @@ import pymunk.batch as batch
 from pymunk._chipmunk import ffi, lib
 
 from shepherd_phys.config import Polygon, Segment, ShepherdConfig, contact_slop
+from shepherd_phys.geometry import Segments, across_lines, crossings, distance_in_frame, segment_coordinates
 
 SHEEP, DOG, WALL = 1, 2, 3
 CONTACT_KINDS: dict[tuple[int, int], str] = {
@@ -33,9 +34,89 @@ _SET_BODIES = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
 _GET_BODIES = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
 
 
+SIDE_MARGIN = 1e-9
+"""Slack of the per-substep pre-check (``World._keep_sides``) against rounding: a body closer than a
+barrier's half-thickness plus this to its line gets the exact check."""
+
+
 def outside_paddock(positions: np.ndarray, size: float) -> np.ndarray:
     """For position arrays (..., bodies, 2): whether any body centre lies outside [0, size]^2 (shape ...)."""
     return (positions.min(axis=(-2, -1)) < 0.0) | (positions.max(axis=(-2, -1)) > size)
+
+
+def wall_corners(cfg: ShepherdConfig) -> list[tuple[float, float]]:
+    """The corners of the walls' centre lines, counter-clockwise: one wall radius outside the
+    paddock, so that the walls' inner faces lie on its edge."""
+    size, r = cfg.task.paddock_size, cfg.physics.wall_radius
+    lo, hi = -r, size + r
+    return [(lo, lo), (hi, lo), (hi, hi), (lo, hi)]
+
+
+def barriers(cfg: ShepherdConfig) -> tuple[Segments, np.ndarray]:
+    """Every straight line piece no body centre may cross, and its half-thickness (K,): the four
+    walls, each fence segment and each polygon edge (thickness 0, as pymunk's polygons)."""
+    corners = wall_corners(cfg)
+    pieces = [(corners[k], corners[(k + 1) % 4], cfg.physics.wall_radius) for k in range(4)]
+    for obstacle in cfg.task.obstacles:
+        if isinstance(obstacle, Segment):
+            pieces.append((obstacle.a, obstacle.b, obstacle.radius))
+        else:
+            v = obstacle.vertices
+            pieces += [(v[k], v[(k + 1) % len(v)], 0.0) for k in range(len(v))]
+    a, b, radius = zip(*pieces)
+    return Segments.of(a, b), np.array(radius, dtype=np.float64)
+
+
+class _Barriers:
+    """What ``World._keep_sides`` checks after every substep: the barriers' segments, their
+    half-thickness (K,), how far from each line a body is put back (K,), each body's position
+    after the last substep and the side of each line it is on (+1 or -1, N + D, K).
+
+    A body is put back just outside the barrier's thickness, by the contact slop: as deep in it
+    as pymunk leaves a pressed body, which pymunk's contact then pushes out. Putting it back
+    touching instead (one body radius further) shoves it into the crowd pressing behind it:
+    three times the deep body-body overlaps in a crowd of 1000 against a fence (NOTES.md, session 7).
+    """
+
+    def __init__(self, cfg: ShepherdConfig, n_bodies: int) -> None:
+        self.segments, self.radius = barriers(cfg)
+        self.reach = self.radius + contact_slop(cfg)
+        self.before = np.full((n_bodies, 2), np.nan)
+        self._normals = np.ascontiguousarray(self.segments.normal.T)  # (2, K)
+        self._across = np.zeros((n_bodies, len(self.radius)))
+        self._below = np.zeros((n_bodies, len(self.radius)), dtype=bool)
+        self.sign, self._threshold = np.ones_like(self._across), np.zeros_like(self._across)
+
+    def start(self, positions: np.ndarray) -> None:
+        """Take ``positions`` (N + D, 2) as every body's position before the next substep: the
+        last substep's, unless something (``World.place``, the wall check) moved a body since."""
+        if positions.tobytes() != self.before.tobytes():
+            np.copyto(self.before, positions)
+            self.take_sides(positions)
+
+    def take_sides(self, positions: np.ndarray, rows: np.ndarray | slice = slice(None)) -> None:
+        """Record the side of each line bodies ``rows`` are on (+1 or -1, N + D, K), and the
+        threshold of ``maybe_broken``: across * side < half-thickness + SIDE_MARGIN, with the
+        line's offset moved to the right-hand side (one matrix product, one product, one comparison)."""
+        sign = np.where(across_lines(positions[rows], self.segments) > 0.0, 1.0, -1.0)
+        self.sign[rows], self._threshold[rows] = sign, self.radius + SIDE_MARGIN + self.segments.a_across * sign
+
+    def maybe_broken(self, positions: np.ndarray) -> np.ndarray | None:
+        """The bodies that may have crossed a line or entered a thickness, None if none: they lie
+        on another side of a line than they did, or closer to one than its half-thickness (plus
+        SIDE_MARGIN)."""
+        np.dot(positions, self._normals, out=self._across)
+        np.multiply(self._across, self.sign, out=self._across)
+        if not np.less(self._across, self._threshold, out=self._below).any():
+            return None
+        return np.flatnonzero(self._below.any(axis=1))
+
+    def broken(self, before: np.ndarray, after: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Which moves before[i] -> after[i] (M, 2) cross which barriers (their centre lines, ends
+        included), and which end inside a wall's or fence's thickness: two (M, K) masks."""
+        along, across = segment_coordinates(after, self.segments)
+        inside = distance_in_frame(along, across, self.segments.length) < self.radius
+        return crossings(before, after, self.segments), inside
 
 
 class World:
@@ -51,13 +132,15 @@ class World:
     ``bind`` lets a caller own the velocity records (``n_records`` rows: one per body
     ``pymunk.batch`` visits, the static body's last) and the position output (the batched
     env binds each paddock to rows of its arrays); ``advance`` is ``step`` without copies,
-    writing the positions it reaches to the bound output, and without the wall check.
+    writing the positions it reaches to the bound output, and without the after-step wall check.
 
-    The wall check: pymunk's iterative solver can let a crowd pressed against a wall push its
-    front body through it (a few accepted configs in a thousand, with large heavy bodies; NOTES.md,
-    session 5). After each step a body whose centre has left the paddock is put back on the
-    wall's inner side (``put_back_inside``); ``put_back`` counts them. Never needed with the
-    defaults, so it changes no default episode.
+    The wall and fence check: pymunk's iterative solver can let a crowd pressed against a wall or
+    fence push its front bodies through it (NOTES.md, sessions 5 and 7). After each step a body
+    whose centre has left the paddock is put back on the wall's inner side (``put_back_inside``).
+    In a world with obstacles, after every substep, a body whose centre crossed a wall, fence or
+    polygon edge, or entered a wall's or fence's thickness, is put back on the side it came from,
+    just outside that thickness (``_keep_sides``). ``put_back`` counts the bodies put back.
+    Neither is needed in the default episodes of either preset, so they change none.
     """
 
     def __init__(self, cfg: ShepherdConfig) -> None:
@@ -100,6 +183,7 @@ class World:
         self.contact_counts = [0] * len(self.contact_kinds)
         self.put_back = 0
         self._radii = np.array([cfg.dog.radius if i >= n else cfg.sheep.radius for i in range(self.n_bodies)])
+        self._barriers = _Barriers(cfg, self.n_bodies) if cfg.task.obstacles else None
         for k, (a, b) in enumerate(kinds):
             begin, separate = self._counters(k)
             self.space.on_collision(a, b, begin=begin, separate=separate)
@@ -126,9 +210,7 @@ class World:
         return data
 
     def _add_walls(self) -> None:
-        size, r = self.cfg.task.paddock_size, self.cfg.physics.wall_radius
-        lo, hi = -r, size + r  # centre lines one radius outside: inner faces on the paddock edge
-        corners = [(lo, lo), (hi, lo), (hi, hi), (lo, hi)]
+        r, corners = self.cfg.physics.wall_radius, wall_corners(self.cfg)
         shapes: list[pymunk.Shape] = [
             pymunk.Segment(self.space.static_body, corners[k], corners[(k + 1) % 4], r) for k in range(4)
         ]
@@ -210,15 +292,73 @@ class World:
         """Apply the bound velocity records, advance the space by one env step and write every
         body's position to the bound output.
 
-        A contact counts if the pair touched at any substep of this step.
+        A contact counts if the pair touched at any substep of this step. With obstacles, every
+        substep is followed by the wall and fence check.
         """
         space, step, dt = self._cp_space, lib.cpSpaceStep, self._dt
         self.contact_counts[:] = self._touching
         self._set_array.num = 0  # the setter reads its records from the start
         lib.cpSpaceEachBody(space, _SET_BODIES, self._set_data)
+        if self._barriers is None:
+            for _ in self._substeps:
+                step(space, dt)
+            self._read_positions()
+            return
+        self._barriers.start(self._read_positions())
         for _ in self._substeps:
             step(space, dt)
-        self._read_positions()
+            self._keep_sides()  # leaves the positions after the substep in the bound output
+
+    def _keep_sides(self) -> None:
+        """After a substep: put back every body whose centre crossed a wall, fence or polygon edge
+        since the last substep, or lies inside a wall's or fence's thickness.
+
+        A cheap test of every body against every line (closer than the half-thickness, or on the
+        other side) picks the bodies to look at; those inside no thickness and on the side of every
+        line they were on (a body in the gate's gap, near the fence's line) need nothing more; the
+        others get the exact test, crossing by crossing.
+        """
+        b, now = self._barriers, self._read_positions()
+        rows = b.maybe_broken(now)
+        if rows is not None:
+            along, across = segment_coordinates(now[rows], b.segments)
+            inside = distance_in_frame(along, across, b.segments.length) < b.radius
+            if inside.any() or ((across > 0.0) != (b.sign[rows] > 0.0)).any():
+                crossed, inside = b.broken(b.before[rows], now[rows])
+                for i in rows[(crossed | inside).any(axis=1)]:
+                    self._back_onto_own_side(int(i))
+                b.take_sides(now, rows)
+        np.copyto(b.before, now)
+
+    def _back_onto_own_side(self, i: int) -> None:
+        """Move body ``i`` from where the substep took it back onto the side of each barrier it came
+        from, just outside the barrier's thickness, its velocity across the barrier removed; one
+        barrier at a time (a body in a corner may have crossed two). If that does not end clear of
+        every barrier, the body goes back to where the substep found it, at rest."""
+        b, body = self._barriers, self.bodies[i]
+        seg, start = b.segments, b.before[i : i + 1]
+        p, v = self._positions_out[i : i + 1].copy(), np.array(body.velocity)
+        came_from = np.where(across_lines(start, seg)[0] > 0.0, 1.0, -1.0)
+        for _ in range(len(b.radius)):
+            crossed, inside = (mask[0] for mask in b.broken(start, p))
+            if not (crossed | inside).any():
+                break
+            k = int(np.argmax(crossed)) if crossed.any() else int(np.argmax(inside))
+            along = float(segment_coordinates(p, seg)[0][0, k])
+            nearest = seg.a[k] + np.clip(along, 0.0, seg.length[k]) * seg.direction[k]
+            offset = p[0] - nearest
+            gap = float(np.hypot(*offset))
+            # Crossed (or on the line): back to the side it came from; only inside: straight out.
+            away = came_from[k] * seg.normal[k] if crossed[k] or gap == 0.0 else offset / gap
+            p[0] = nearest + b.reach[k] * away
+            v -= (v @ away) * away
+        else:
+            if any(mask.any() for mask in b.broken(start, p)):
+                p[0], v = start[0], np.zeros(2)
+        body.position, body.velocity = (float(p[0, 0]), float(p[0, 1])), (float(v[0]), float(v[1]))
+        self.space.reindex_shapes_for_body(body)
+        self._positions_out[i] = p[0]
+        self.put_back += 1
 
     def put_back_inside(self) -> None:
         """Put every body whose centre left the paddock back inside, at least one radius from each

@@ -91,15 +91,6 @@ CROWD_THROUGH_WALL = [
         1,
     ),
     (
-        dict(dog_speed=0.3333333333333333, sheep_speed=4.280686444800805, substeps=11, iterations=1, n_dogs=1)
-        | dict(sheep_radius=1.0522021364048557, dog_radius=1.0522021364048557, wall_radius=1.0522021364048557)
-        | dict(sheep_mass=926.2879406234812, dog_mass=72.16978202657144, elasticity=1.0, friction=0.01),
-        21,
-        "gate",
-        "random",
-        159088127,
-    ),
-    (
         dict(dog_speed=2.762242605510273, sheep_speed=4.562845523974893, substeps=3, iterations=8, n_dogs=2)
         | dict(sheep_radius=2.2703842233953857, dog_radius=1.9, wall_radius=1.616235683478085)
         | dict(sheep_mass=499.2962163202032, dog_mass=579.6662162451311, elasticity=0.0, friction=0.1),
@@ -118,6 +109,20 @@ CROWD_THROUGH_WALL = [
         912,
     ),
 ]
+
+
+ELASTIC_CROWD = (
+    dict(dog_speed=0.3333333333333333, sheep_speed=4.280686444800805, substeps=11, iterations=1, n_dogs=1)
+    | dict(sheep_radius=1.0522021364048557, dog_radius=1.0522021364048557, wall_radius=1.0522021364048557)
+    | dict(sheep_mass=926.2879406234812, dog_mass=72.16978202657144, elasticity=1.0, friction=0.01)
+)
+"""Once in ``CROWD_THROUGH_WALL``: its chained elastic bounces moved bodies 2.03 per substep against
+the 0.95 the one-bounce bound (1 + elasticity) allowed; the chained-bounce bound refuses it."""
+
+
+def test_the_elastic_crowd_that_went_through_a_wall_is_refused_by_the_chained_bounce_bound():
+    with pytest.raises(ValueError, match="substeps"):
+        make_config("gate", n_sheep=21, **ELASTIC_CROWD)
 
 
 @pytest.mark.parametrize(("overrides", "n_sheep", "preset", "mode", "seed"), CROWD_THROUGH_WALL)

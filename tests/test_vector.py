@@ -60,13 +60,13 @@ def test_random_actions_play_the_single_env_episodes_bit_for_bit(kwargs):
 
 
 def test_a_body_put_back_inside_is_put_back_alike_in_the_batch():
-    """A config whose solver lets a body through a wall (tests/test_physics_limits.py): the batched
-    env's wall check puts it back exactly as the single env's does."""
-    from tests.test_physics_limits import CROWD_THROUGH_WALL
+    """A crowd that one solver iteration lets through a thin gate fence: the batched env's put-back
+    puts bodies back exactly as the single env's does."""
+    from shepherd_phys.config import gate_obstacles
 
-    overrides, n_sheep, preset, _, seed = CROWD_THROUGH_WALL[1]
-    vec, ref = make_pair(1, n_sheep=n_sheep, preset=preset, **overrides)
-    rng = np.random.default_rng(seed)  # the actions the property test drove this config with
+    seed = 0
+    vec, ref = make_pair(1, n_sheep=200, preset="gate", iterations=1, obstacles=gate_obstacles(radius=0.05))
+    rng = np.random.default_rng(seed)
     actions = [rng.uniform(-1.0, 1.0, (1, 2)) for _ in range(80)]
     assert_same_episodes(vec, ref, seed=seed, steps=80, act=lambda t: actions[t])
     assert sum(env.unwrapped.world.put_back for env in ref.envs) > 0
