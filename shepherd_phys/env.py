@@ -20,7 +20,6 @@ from shepherd_phys.config import (
     check_int,
     check_real,
     make_config,
-    max_substep_motion,
     start_cells,
 )
 from shepherd_phys.layout import ObservationLayout
@@ -554,9 +553,11 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _check_start(self, fields: dict[str, Any], name: str) -> None:
         """Refuse a new start that a fresh space could not hold as the physics leaves its bodies: a
-        centre outside the paddock or inside an obstacle, a centre inside another body, a speed
-        above the config's bound (``max_substep_motion``: (1 + elasticity) x the top speed), or
-        headings that are not unit vectors."""
+        centre outside the paddock or inside an obstacle, a centre inside another body, a speed at
+        which a body would move further than the smallest body radius in one substep (it could pass
+        through a wall; the config keeps desired speeds below this, but a crowd's pushes can take a
+        real body past ``max_substep_motion``, so that is not the limit), or headings that are not
+        unit vectors."""
         cfg, positions = self.config, fields["positions"]
         size = cfg.task.paddock_size
         for i in np.flatnonzero(outside_paddock(positions[:, None], size))[:1]:
@@ -578,11 +579,11 @@ class ShepherdEnv(gym.Env[np.ndarray, np.ndarray]):
                     f"{name}['positions']: bodies {a[k]} and {b[k]} are {gap[k]:.3g} apart, "
                     f"one centre inside the other body (radius {reach[k]:g})"
                 )
-        fastest = max_substep_motion(cfg) * cfg.physics.substeps
+        fastest = min(cfg.sheep.radius, cfg.dog.radius) * cfg.physics.substeps
         speeds = np.hypot(*fields["velocities"].T)
         for i in np.flatnonzero(speeds > fastest * (1.0 + 1e-9))[:1]:
             raise ValueError(
-                f"{name}['velocities'][{i}] has speed {speeds[i]:.3g}, more than the fastest a body moves ({fastest:g})"
+                f"{name}['velocities'][{i}] has speed {speeds[i]:.3g}, above {fastest:g}, at which a body could pass through a wall in one substep"
             )
         lengths = np.hypot(*fields["headings"].T)
         for i in np.flatnonzero(np.abs(lengths - 1.0) > 1e-6)[:1]:

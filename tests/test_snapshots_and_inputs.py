@@ -15,19 +15,17 @@ import numpy as np
 import pytest
 
 import shepherd_phys
-from shepherd_phys.config import make_config
+from shepherd_phys.config import gate_obstacles, make_config
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.vector import ShepherdVectorEnv
 
-# An accepted config in which crowds push bodies through walls and fences and the put-back acts
-# (seeds 0 and 3 of the test), with bouncing bodies: contacts that carry the most state.
-PUT_BACK = dict(dog_speed=1 / 3, sheep_speed=4.280686444800805, substeps=11, iterations=1, elasticity=1.0)
-PUT_BACK |= dict(sheep_radius=1.0522021364048557, dog_radius=1.0522021364048557, wall_radius=1.0522021364048557)
-PUT_BACK |= dict(sheep_mass=926.2879406234812, dog_mass=72.16978202657144, friction=0.01)
+# An accepted config in which a crowd pushes bodies through a thin fence and the put-back acts
+# (one solver iteration), with bouncing bodies: contacts that carry the most state.
+PUT_BACK = dict(iterations=1, elasticity=0.9, substeps=8, obstacles=gate_obstacles(radius=0.05))
 WORLDS = {
     "default": make_config(),
     "gate": make_config("gate"),
-    "put-back crowd": make_config("gate", n_sheep=100, **PUT_BACK),
+    "put-back crowd": make_config("gate", n_sheep=200, **PUT_BACK),
 }
 SNAPSHOT, STEPS = 60, 200
 
@@ -49,6 +47,7 @@ def same_state(a: dict, b: dict) -> bool:
 @pytest.mark.parametrize("world", WORLDS)
 def test_snapshots_leave_no_trace_and_restore_the_same_future(world):
     cfg = WORLDS[world]
+    put_back = 0
     for seed in range(5):
         actions = np.random.default_rng(seed).uniform(-1, 1, (STEPS, 2))
         untouched = ShepherdEnv(cfg)
@@ -70,6 +69,8 @@ def test_snapshots_leave_no_trace_and_restore_the_same_future(world):
         assert future(env, actions[SNAPSHOT:]) == expected, f"seed {seed}: the snapshots changed the source"
         assert future(clone, actions[SNAPSHOT:]) == expected, f"seed {seed}: the copy diverged"
         assert future(other, actions[SNAPSHOT:]) == expected, f"seed {seed}: the restored env diverged"
+        put_back += untouched.world.put_back
+    assert (put_back > 0) == (world == "put-back crowd")  # the crowd's put-backs replay too
 
 
 def test_a_state_survives_json_and_a_copy_survives_before_reset():
