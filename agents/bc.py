@@ -17,6 +17,12 @@ default ``obs_scale`` input: ``load_actor``, ``ActorPolicy`` and DDPG's BC initi
 reproduce it unchanged. The mean and std are also recorded in the checkpoint
 (``normalisation``), with the variant (``config.variant``).
 
+With several dogs the network maps the centralised (D, k) observation, flattened, to the (D, 2)
+action, flattened (as DDPG's ``flat_env`` does); with ``per_dog`` it is one policy shared by the
+dogs instead, fitted on each dog's row -> that dog's action, every dog's pairs pooled (each agent
+of the PettingZoo ``parallel_env`` acts on its own row; ``agents.multi_dog``). With one dog both
+are the same network on the same pairs.
+
 The per-epoch losses (the paper's Fig. 2) are stored in the checkpoint (``loss_curve.npz``:
 ``train_loss`` and, for the library variant, ``val_loss``; and in ``checkpoint.json``). Training
 is deterministic under ``seed`` and raises ``ValueError`` if the loss or weights become
@@ -74,6 +80,9 @@ class BCConfig:
     """Seed of the validation split, network initialisation and minibatch shuffling."""
     torch_threads: int = 1
     """torch intra-op threads (the network is tiny; more threads only add contention)."""
+    per_dog: bool = False
+    """Fit one policy shared by every dog on (a dog's row, its action) pairs instead of the
+    centralised (whole observation, whole action) map (module docstring)."""
 
     def __post_init__(self) -> None:
         if self.variant not in ("paper", "library"):
@@ -150,10 +159,17 @@ def split_episodes(demos: Demonstrations, val_fraction: float, seed: int) -> tup
     return sorted(order[n_val:].tolist()), sorted(order[:n_val].tolist())
 
 
-def _pairs(demos: Demonstrations, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
-    """The (state, action) pairs of the chosen episodes as flat float32 tensors (n, obs size), (n, action size)."""
+def pair_sizes(demos: Demonstrations, per_dog: bool) -> tuple[int, int]:
+    """(input, output) sizes of the network: a whole observation and action, or with ``per_dog``
+    one dog's row of each (k, 2)."""
+    return (demos.observations.shape[-1], demos.actions.shape[-1]) if per_dog else demos.sizes
+
+
+def _pairs(demos: Demonstrations, indices: list[int], per_dog: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """The (state, action) pairs of the chosen episodes as flat float32 tensors (n, obs size), (n, action size):
+    with ``per_dog``, (n D, k) and (n D, 2), dog after dog within each step."""
     episodes = demos.episodes()
-    obs_dim, act_dim = demos.sizes
+    obs_dim, act_dim = pair_sizes(demos, per_dog)
     states = np.concatenate([episodes[i].observations[:-1] for i in indices]) if indices else np.empty((0, obs_dim))
     actions = np.concatenate([episodes[i].actions for i in indices]) if indices else np.empty((0, act_dim))
     return (
@@ -199,15 +215,15 @@ def train_bc(
     torch.set_num_threads(cfg.torch_threads)
     library = cfg.variant == "library"
     train_idx, val_idx = split_episodes(demos, cfg.val_fraction if library else 0.0, cfg.seed)
-    x, y = _pairs(demos, train_idx)
-    x_val, y_val = _pairs(demos, val_idx)
+    x, y = _pairs(demos, train_idx, cfg.per_dog)
+    x_val, y_val = _pairs(demos, val_idx, cfg.per_dog)
     if library:
         mean, std = standardisation(x.numpy())
         shift, scale = torch.as_tensor(mean, dtype=torch.float32), torch.as_tensor(1.0 / std, dtype=torch.float32)
         x, x_val = (x - shift) * scale, (x_val - shift) * scale
     with torch.random.fork_rng(devices=[]):  # nn.Linear initialisation draws from the global generator
         torch.manual_seed(cfg.seed)
-        actor = Actor(*demos.sizes, cfg.hidden, 1.0 if library else cfg.obs_scale)
+        actor = Actor(*pair_sizes(demos, cfg.per_dog), cfg.hidden, 1.0 if library else cfg.obs_scale)
     gen = torch.Generator().manual_seed(cfg.seed)
     if library:
         opt = torch.optim.AdamW(actor.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

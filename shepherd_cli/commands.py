@@ -401,23 +401,27 @@ def evaluate(args: argparse.Namespace) -> int:
     """``shepherd-phys evaluate``: print Table III's columns for one policy (or one JSON object).
 
     A checkpoint is evaluated in the world it was trained in, changed by the world flags given
-    (``--preset`` swaps only the obstacles); a world that differs from it is named in a warning."""
+    (``--preset`` swaps only the obstacles); a world that differs from it is named in a warning. A
+    policy shared by the dogs (``BCConfig(per_dog=True)``) plays in the PettingZoo parallel env, each
+    dog on its own row; every other policy in the Gymnasium env."""
     from agents.evaluation.metrics import TABLE_HEADER
     from agents.evaluation.metrics import evaluate as run_evaluation
+    from agents.multi_dog import SharedActorPolicy, evaluate_parallel
     from agents.policies import load_policy
     from shepherd_phys.settings import world_config
 
     settings = world_settings(args)
     trained = trained_world(args.policy)
     env_config = world_config(settings, base=trained)
+    policy = load_policy(args.policy, env_config)
     changes = "" if trained is None else world_changes(args, trained, env_config, "trained")
     if changes:
         print(
             f"shepherd-phys evaluate: warning: {args.policy} was trained in another world; evaluating with {changes}",
             file=sys.stderr,
         )
-    policy = load_policy(args.policy, env_config)
-    result = run_evaluation(
+    shared = isinstance(policy, SharedActorPolicy)
+    result = (evaluate_parallel if shared else run_evaluation)(
         policy,
         env_config,
         episodes=args.episodes,
@@ -425,12 +429,13 @@ def evaluate(args: argparse.Namespace) -> int:
         progress=not getattr(args, "no_progress", False),
         video=args.video,
     )
-    summary = {"spec": args.policy, **result.summary()}
+    summary = {"spec": args.policy, "interface": "pettingzoo" if shared else "gymnasium", **result.summary()}
     if args.json:
         json.dump(summary, sys.stdout)
         sys.stdout.write("\n")
     else:
-        print(f"{len(result.episodes)} test episodes, seeds {args.seed}..{args.seed + args.episodes - 1}")
+        where = "; PettingZoo parallel_env, each dog acting on its own row with the shared policy" if shared else ""
+        print(f"{len(result.episodes)} test episodes, seeds {args.seed}..{args.seed + args.episodes - 1}{where}")
         print(TABLE_HEADER)
         print(result.table_row(args.policy))
         if args.video:

@@ -150,14 +150,15 @@ def _run_evaluate(cell: CellFields, seed: int) -> dict[str, Any]:
 # -- al_irl (train + evaluate) ---------------------------------------------------------------------
 def _al_irl_learning_fields() -> frozenset[str]:
     """ALIRLConfig's fields by name (``k``, ``ddpg_steps``, ...) and its BC and DDPG settings as
-    ``bc.<field>`` / ``ddpg.<field>`` (``bc.epochs``, ``ddpg.actor_lr``); seeds follow the sweep seed."""
+    ``bc.<field>`` / ``ddpg.<field>`` (``bc.epochs``, ``ddpg.actor_lr``); seeds follow the sweep seed, and
+    ``bc.per_dog`` is left out (AL-IRL's DDPG starts from a centralised BC actor)."""
     from agents.bc import BCConfig
     from agents.irl.al_irl import ALIRLConfig
     from agents.rl.ddpg import DDPGConfig
 
     names = {f.name for f in dataclasses.fields(ALIRLConfig)} - AL_IRL_FIXED
     for prefix, cls in (("bc", BCConfig), ("ddpg", DDPGConfig)):
-        names |= {f"{prefix}.{f.name}" for f in dataclasses.fields(cls) if f.name != "seed"}
+        names |= {f"{prefix}.{f.name}" for f in dataclasses.fields(cls) if f.name not in ("seed", "per_dog")}
     return frozenset(names)
 
 
