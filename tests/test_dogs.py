@@ -38,10 +38,10 @@ ONE_DOG_TRACES = {
     "gate-50-7": "dc336ce12244b254",
     "planner-open-10": "98a588119af1350f",
     "planner-open-100": "1dde327c2fc41f72",
-    "planner-gate-10": "4b8d03c2f1a88f58",
-    "planner-gate-100": "e7dcb8af572a6016",
+    "planner-gate-10": "8c648afa23aa8ce7",
+    "planner-gate-100": "37f682814ae45586",
 }
-ONE_DOG_FRAME = "d3db351dbbffb138"
+ONE_DOG_FRAME = "b8dbf69ddad9d9af"
 """Digest of a one-dog gate frame (N = 20, seed 4, 60 planner steps) drawn before dogs had colours."""
 
 
