@@ -14,9 +14,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from agents.evaluation.metrics import DEFAULT_TEST_EPISODES, DEFAULT_TEST_SEED, EvalResult
+from agents.rl.networks import Actor, NumpyActor
+from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.parallel import ShepherdParallelEnv
+from shepherd_phys.parallel_rollout import run_parallel_episode, run_parallel_episodes
+from shepherd_phys.video import VideoRecorder
 
 if TYPE_CHECKING:
-    from agents.rl.networks import Actor
     from shepherd_phys.config import ShepherdConfig
     from shepherd_phys.rollout import Episode
 
@@ -25,8 +29,6 @@ class SharedActorPolicy:
     """An ``Actor`` on one dog's row as the policy of every dog; deterministic, numpy in and out."""
 
     def __init__(self, actor: Actor, name: str = "bc") -> None:
-        from agents.rl.networks import NumpyActor
-
         self.name = name
         self.actor = actor
         self._forward = NumpyActor(actor, copy=True)
@@ -50,16 +52,10 @@ def evaluate_parallel(
 ) -> EvalResult:
     """``episodes`` test episodes on seeds ``seed, seed+1, ...`` in the PettingZoo parallel env, each
     dog acting with ``policy`` on its own observation; with ``video``, the first one rendered to that MP4."""
-    from shepherd_phys.env import ShepherdEnv
-    from shepherd_phys.parallel import ShepherdParallelEnv
-    from shepherd_phys.parallel_rollout import run_parallel_episode, run_parallel_episodes
-
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     results: list[Episode] = []
     if video is not None:
-        from shepherd_phys.video import VideoRecorder
-
         env = ShepherdParallelEnv(ShepherdEnv(env_config, render_mode="rgb_array"))
         try:
             with VideoRecorder(video, fps=env.metadata["render_fps"]) as recorder:

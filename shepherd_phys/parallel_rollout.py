@@ -12,12 +12,11 @@ from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from shepherd_phys.config import ShepherdConfig
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.parallel import ShepherdParallelEnv
-from shepherd_phys.rollout import Episode, EpisodeRecorder
+from shepherd_phys.rollout import Episode, EpisodeRecorder, run_episodes
 
 
 class AgentPolicy(Protocol):
@@ -61,16 +60,8 @@ def run_parallel_episodes(
     config: ShepherdConfig, policy: AgentPolicy, n: int, seed: int, progress: bool = True, desc: str = "episodes"
 ) -> list[Episode]:
     """``n`` episodes of ``policy`` in the parallel env of ``config``, seeds ``seed, seed + 1, ...``."""
-    if n < 1:
-        raise ValueError(f"number of episodes must be >= 1, got {n}")
     env = ShepherdParallelEnv(ShepherdEnv(config))
-    episodes: list[Episode] = []
     try:
-        with tqdm(total=n, desc=desc, disable=not progress, leave=False) as bar:
-            for k in range(n):
-                episodes.append(run_parallel_episode(env, policy, seed + k))
-                bar.set_postfix(success=f"{np.mean([e.success for e in episodes]):.0%}")
-                bar.update()
+        return run_episodes(env, policy, n, seed, progress, desc, episode=run_parallel_episode)
     finally:
         env.close()
-    return episodes

@@ -198,14 +198,16 @@ def run_episodes(
     seed: int,
     progress: bool = True,
     desc: str = "episodes",
+    episode: Callable[[Any, Any, int], Episode] = run_episode,
 ) -> list[Episode]:
-    """Run ``n`` episodes with seeds ``seed, seed + 1, ...``, with a progress bar."""
+    """Run ``n`` episodes with seeds ``seed, seed + 1, ...``, with a progress bar; ``episode`` runs one
+    (``run_episode``, or another env's runner such as ``parallel_rollout.run_parallel_episode``)."""
     if n < 1:
         raise ValueError(f"number of episodes must be >= 1, got {n}")
     episodes = []
     with tqdm(total=n, desc=desc, disable=not progress, leave=False) as bar:
         for k in range(n):
-            episodes.append(run_episode(env, policy, seed + k))
+            episodes.append(episode(env, policy, seed + k))
             bar.set_postfix(success=f"{np.mean([e.success for e in episodes]):.0%}")
             bar.update()
     return episodes
