@@ -58,7 +58,8 @@ def check_dogs(spec: str, checkpoint: Checkpoint, env_config: ShepherdConfig) ->
     from shepherd_phys.layout import ObservationLayout
 
     config = checkpoint.meta.get("config")
-    per_dog = isinstance(config, dict) and config.get("per_dog") is True
+    bc = config.get("bc", config) if isinstance(config, dict) and checkpoint.kind == "dagger" else config
+    per_dog = isinstance(bc, dict) and bc.get("per_dog") is True
     trained, world = (ObservationLayout(c.dog.n_dogs) for c in (checkpoint.env_config(), env_config))
     network: dict[str, Any] = checkpoint.meta["network"]
     if (network["obs_dim"], network["act_dim"]) != _network_sizes(world, per_dog):

@@ -22,6 +22,7 @@ from agents.logger import Logger, NullLogger
 
 if TYPE_CHECKING:
     from agents.bc import BCConfig
+    from agents.dagger import DAggerConfig
     from agents.data.demonstrations import Demonstrations
     from agents.irl.al_irl import ALIRLConfig
     from agents.rl.ddpg import DDPG, DDPGConfig
@@ -129,6 +130,40 @@ def _load_bc(directory: str | Path) -> Actor:
     from agents.rl.ddpg import load_actor
 
     return load_actor(directory, expected_kind="bc")
+
+
+# -- DAgger ---------------------------------------------------------------------------------------
+
+
+def _dagger_config() -> type[DAggerConfig]:
+    from agents.dagger import DAggerConfig
+
+    return DAggerConfig
+
+
+def _run_dagger(
+    cfg: DAggerConfig, demos: Demonstrations, out: Path, logger: Logger, progress: bool
+) -> tuple[Any, dict[str, Any]]:
+    from agents.dagger import save_dagger, train_dagger
+
+    result = train_dagger(demos, cfg, progress=progress, logger=logger)
+    save_dagger(out, result, cfg, demos)
+    chosen = result.rounds[result.chosen]
+    summary = {
+        "rounds": result.rounds,
+        "chosen": result.chosen,
+        "text": f"{cfg.rounds} rounds of {cfg.episodes} labelled rollouts ({result.rounds[-1]['pairs']} pairs in "
+        f"all, {'one network shared by the dogs' if cfg.bc.per_dog else 'centralised'}); returned round "
+        f"{result.chosen} (validation success {chosen['validation_success']:.0%}, "
+        f"{chosen['validation_steps']:.1f} steps, on seeds {cfg.mc_seed + 1000 * cfg.seed}..)",
+    }
+    return result, summary
+
+
+def _load_dagger(directory: str | Path) -> Actor:
+    from agents.rl.ddpg import load_actor
+
+    return load_actor(directory, expected_kind="dagger")
 
 
 # -- DDPG -----------------------------------------------------------------------------------------
@@ -262,6 +297,14 @@ ALGORITHMS: dict[str, Algorithm] = {
             config=_bc_config,
             run=_run_bc,
             load=_load_bc,
+        ),
+        Algorithm(
+            "dagger",
+            "DAgger: behavioural cloning that asks its (built-in) demonstrator about the states it reaches",
+            needs_demos=True,
+            config=_dagger_config,
+            run=_run_dagger,
+            load=_load_dagger,
         ),
         Algorithm(
             "ddpg",

@@ -1,4 +1,5 @@
-"""Two dogs that learn (issue 19, part 5): BC from the team heuristic's 2-dog demonstrations, in both interfaces.
+"""Two dogs that learn (issue 19, part 5): BC and DAgger from the team heuristic's 2-dog demonstrations, in both
+interfaces.
 
 For each flock size N in ``--sheep``:
 
@@ -13,9 +14,13 @@ For each flock size N in ``--sheep``:
      dog's action (both dogs' pairs pooled), played in the PettingZoo ``parallel_env`` with each
      agent on its own observation (``agents.multi_dog.evaluate_parallel``);
 
-   each checkpoint (``OUT/N/centralised/seed_s``, ``OUT/N/shared/seed_s``) tested as ``evaluate
-   --policy bc:DIR --episodes 50 --seed 5000`` does (``agents.policies.load_policy`` picks the
-   interface).
+   - with ``--algos dagger`` (or ``bc dagger``) also DAgger, ``DAggerConfig(bc=...).with_seed(s)``
+     (``train dagger [--per-dog] --seed s``): the team heuristic labels the states each round's
+     policy reaches (``agents.dagger``);
+
+   each checkpoint (``OUT/N/ALGO-centralised/seed_s``, ``OUT/N/ALGO-shared/seed_s``) tested as
+   ``evaluate --policy ALGO:DIR --episodes 50 --seed 5000`` does (``agents.policies.load_policy``
+   picks the interface).
 
 Prints a Markdown table: per seed success and mean steps (failed episodes count with the steps
 they ran), the IQM over seeds of the per-seed mean steps (``rliable.metrics.aggregate_iqm`` with a
@@ -24,7 +29,7 @@ heuristic on the same test episodes; then each row against the target (100 % suc
 seed and IQM steps <= the heuristic's). Writes everything, with wall and CPU seconds per step, to
 ``OUT/bench_two_dogs.json`` (rewritten after every run).
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_two_dogs.py [--sheep 50 100] [--seeds 5] \
+    OMP_NUM_THREADS=1 python benchmarks/bench_two_dogs.py [--sheep 50 100] [--seeds 5] [--algos bc dagger] \
         [--variant paper|library] [--demo-episodes 20] [--episodes 50] [--seed 5000] [--out renders/two_dogs]
 """
 
@@ -32,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import time
 from collections.abc import Callable
@@ -39,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.bc import BCConfig
+from agents.dagger import DAggerConfig
 from agents.data.demonstrations import record_demonstrations
 from agents.evaluation.metrics import evaluate
 from agents.evaluation.seed_stats import aggregate, format_interval
@@ -99,22 +106,27 @@ def flock(n_sheep: int, args: argparse.Namespace, report: dict[str, Any], save: 
         flush=True,
     )
     base = BCConfig.library() if args.variant == "library" else BCConfig()
-    for name in INTERFACES:
-        cfg = dataclasses.replace(base, per_dog=name == "shared")
-        runs = cell[name] = []
+    for algo, name in itertools.product(args.algos, INTERFACES):
+        bc = dataclasses.replace(base, per_dog=name == "shared")
+        cfg = bc if algo == "bc" else DAggerConfig(bc=bc)
+        key = f"{algo}-{name}"
+        runs = cell[key] = []
         for seed in range(args.seeds):
-            directory = out / name / f"seed_{seed}"
-            trained = algorithm("bc").train(cfg.with_seed(seed), demos, directory)
-            run = {"seed": seed, "train_wall_s": trained.seconds, "epochs": trained.summary["epochs"]}
-            run |= test(f"bc:{directory}", env_config, args)
+            directory = out / key / f"seed_{seed}"
+            trained = algorithm(algo).train(cfg.with_seed(seed), demos, directory)
+            run = {"seed": seed, "train_wall_s": trained.seconds}
+            run |= (
+                {"epochs": trained.summary["epochs"]} if algo == "bc" else {"chosen_round": trained.summary["chosen"]}
+            )
+            run |= test(f"{algo}:{directory}", env_config, args)
             runs.append(run)
             save()
             print(
-                f"  {name} seed {seed}: {pct(run['success_rate'])}, {run['mean_steps']:.1f} steps "
+                f"  {key} seed {seed}: {pct(run['success_rate'])}, {run['mean_steps']:.1f} steps "
                 f"(train {run['train_wall_s']:.0f} s, test {run['wall_s']:.0f} s, {run['interface']})",
                 flush=True,
             )
-        cell[f"{name}_stats"] = {
+        cell[f"{key}_stats"] = {
             "mean_steps": aggregate([r["mean_steps"] for r in runs]),
             "success_rate": aggregate([r["success_rate"] for r in runs]),
         }
@@ -138,21 +150,22 @@ def table(report: dict[str, Any]) -> str:
             + " | ".join(["—"] * seeds)
             + f" | {h['mean_steps']:.1f} (deterministic: one run) | {pct(h['success_rate'])} |"
         )
-        for name, where in INTERFACES.items():
-            if f"{name}_stats" not in cell:
+        for (algo, name), where in itertools.product(report["args"]["algos"], INTERFACES.items()):
+            key, label = f"{algo}-{name}", f"{'BC' if algo == 'bc' else 'DAgger'} {name}"
+            if f"{key}_stats" not in cell:
                 continue
-            runs, stats = cell[name], cell[f"{name}_stats"]
+            runs, stats = cell[key], cell[f"{key}_stats"]
             per_seed = " | ".join(f"{pct(r['success_rate'])}, {r['mean_steps']:.1f}" for r in runs)
             success = stats["success_rate"]["mean"][0]
             iqm = stats["mean_steps"]["iqm"]
             lines.append(
-                f"| {n_sheep} | BC {name} ({report['args']['variant']}) | {where} | {per_seed} | "
+                f"| {n_sheep} | {label} ({report['args']['variant']}) | {where} | {per_seed} | "
                 f"{format_interval(iqm)} | {pct(success)} |"
             )
             every = all(r["success_rate"] == 1.0 for r in runs)
             gap = iqm[0] - h["mean_steps"]
             checks.append(
-                f"- N = {n_sheep}, BC {name}: {'✅' if every and gap <= 0 else '❌'} 100 % success in "
+                f"- N = {n_sheep}, {label}: {'✅' if every and gap <= 0 else '❌'} 100 % success in "
                 f"{sum(r['success_rate'] == 1.0 for r in runs)} of {len(runs)} seeds (mean {pct(success)}, "
                 f"{100 * (1 - success):.0f} points short); IQM {iqm[0]:.1f} against the heuristic's "
                 f"{h['mean_steps']:.1f} ({gap:+.1f} steps, {iqm[0] / h['mean_steps']:.2f}×)"
@@ -164,6 +177,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sheep", type=int, nargs="+", default=[50, 100])
     parser.add_argument("--seeds", type=int, default=5, help="training seeds 0..K-1 (default %(default)s)")
+    parser.add_argument("--algos", nargs="+", choices=("bc", "dagger"), default=["bc"], help="what learns")
     parser.add_argument("--variant", choices=("paper", "library"), default="paper", help="BC variant (train bc's)")
     parser.add_argument("--demo-episodes", type=int, default=20)
     parser.add_argument("--demo-seed", type=int, default=0)

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from agents.bc import BCConfig
     from agents.data.demonstrations import Demonstrations
     from agents.rl.ddpg import DDPG
     from shepherd_phys.config import ShepherdConfig
@@ -261,15 +262,12 @@ def _train_logger(args: argparse.Namespace) -> Any:
 
 def train_bc(args: argparse.Namespace) -> int:
     """``shepherd-phys train bc --demos SOURCE --out DIR [--variant paper|library] [--epochs N] [--lr LR]
-    [--seed S] [--log-dir DIR] [--set FIELD=VALUE ...]``."""
+    [--per-dog] [--seed S] [--log-dir DIR] [--set FIELD=VALUE ...]``."""
     from agents.registry import algorithm
 
     settings = world_settings(args)  # refused before the demonstrations are read
     bc = algorithm("bc")
-    given = {name: getattr(args, name, None) for name in ("epochs", "lr")}
-    given = {name: value for name, value in given.items() if value is not None}
-    config = bc.config()
-    cfg = config.library(**given) if getattr(args, "variant", "paper") == "library" else config(**given)
+    cfg = _bc_config(args)
     demonstrations = load_demonstrations(args.demos)
     check_demos_world(args, settings, demonstrations)
     with _train_logger(args) as logger:
@@ -277,6 +275,37 @@ def train_bc(args: argparse.Namespace) -> int:
             cfg.with_seed(args.seed), demonstrations, args.out, logger, progress=not getattr(args, "no_progress", False)
         )
     print(f"bc ({cfg.variant}): {result.summary['text']}; saved to {args.out}")
+    return 0
+
+
+def _bc_config(args: argparse.Namespace) -> BCConfig:
+    """The ``BCConfig`` of ``--variant``, ``--epochs``, ``--lr`` and ``--per-dog``."""
+    from agents.bc import BCConfig
+
+    given = {name: getattr(args, name, None) for name in ("epochs", "lr")}
+    given = {name: value for name, value in given.items() if value is not None}
+    if getattr(args, "per_dog", False):
+        given["per_dog"] = True
+    return BCConfig.library(**given) if getattr(args, "variant", "paper") == "library" else BCConfig(**given)
+
+
+def train_dagger(args: argparse.Namespace) -> int:
+    """``shepherd-phys train dagger --demos SOURCE --out DIR [--rounds R] [--episodes E] [--mc-episodes M]``
+    plus ``train bc``'s flags: DAgger from demonstrations of a built-in policy, which labels the rollouts."""
+    from agents.dagger import DAggerConfig, demonstrator_of
+    from agents.registry import algorithm
+
+    settings = world_settings(args)
+    given = {name: getattr(args, name, None) for name in ("rounds", "episodes", "mc_episodes")}
+    cfg = DAggerConfig(bc=_bc_config(args), **{k: v for k, v in given.items() if v is not None})
+    demonstrations = load_demonstrations(args.demos)
+    check_demos_world(args, settings, demonstrations)
+    demonstrator_of(demonstrations)  # refused before anything is trained
+    with _train_logger(args) as logger:
+        result = algorithm("dagger").train(
+            cfg.with_seed(args.seed), demonstrations, args.out, logger, progress=not getattr(args, "no_progress", False)
+        )
+    print(f"dagger: {result.summary['text']}; saved to {args.out}")
     return 0
 
 

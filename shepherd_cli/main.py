@@ -38,6 +38,11 @@ def count(text: str) -> int:
     return _integer(text, 1, None, "must be an integer >= 1")
 
 
+def natural(text: str) -> int:
+    """An integer >= 0 (rounds)."""
+    return _integer(text, 0, None, "must be an integer >= 0")
+
+
 def training_seeds(text: str) -> int:
     """A number of training seeds: an integer in 1..MAX_TRAINING_SEEDS."""
     return _integer(text, 1, MAX_TRAINING_SEEDS, f"must be an integer in 1..{MAX_TRAINING_SEEDS}")
@@ -97,6 +102,30 @@ def _add_log_dir(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_bc_args(p: argparse.ArgumentParser) -> None:
+    """The flags of a BC fit (``train bc``, and each round of ``train dagger``)."""
+    p.add_argument("--demos", required=True, help="demonstrations .npz or minari:DATASET_ID")
+    p.add_argument("--out", required=True, help="checkpoint directory")
+    p.add_argument("--seed", type=seed, default=0)
+    p.add_argument("--epochs", type=count, default=None, help="training epochs (default: BCConfig's)")
+    p.add_argument("--lr", type=positive_float, default=None, help="learning rate (default: the variant's)")
+    p.add_argument(
+        "--variant",
+        choices=("paper", "library"),
+        default="paper",
+        help="paper: the paper's DNN (SGD); library: AdamW, standardised observations, "
+        "validation-selected weights (default %(default)s)",
+    )
+    p.add_argument(
+        "--per-dog",
+        action="store_true",
+        help="one network shared by the dogs, fitted on each dog's row (plays in the PettingZoo parallel_env)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_log_dir(p)
+    _add_set_arg(p, "it trains in the demonstrations' world, so they must have been recorded with it")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="shepherd-phys", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -127,22 +156,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = sub.add_parser("train", help="train an agent").add_subparsers(dest="algo", required=True, metavar="ALGO")
     p = train.add_parser("bc", help="behavioural cloning (the paper's DNN, or as an imitation library trains it)")
-    p.add_argument("--demos", required=True, help="demonstrations .npz or minari:DATASET_ID")
-    p.add_argument("--out", required=True, help="checkpoint directory")
-    p.add_argument("--seed", type=seed, default=0)
-    p.add_argument("--epochs", type=count, default=None, help="training epochs (default: BCConfig's)")
-    p.add_argument("--lr", type=positive_float, default=None, help="learning rate (default: the variant's)")
-    p.add_argument(
-        "--variant",
-        choices=("paper", "library"),
-        default="paper",
-        help="paper: the paper's DNN (SGD); library: AdamW, standardised observations, "
-        "validation-selected weights (default %(default)s)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _add_log_dir(p)
-    _add_set_arg(p, "it trains in the demonstrations' world, so they must have been recorded with it")
+    _add_bc_args(p)
     p.set_defaults(handler="shepherd_cli.commands:train_bc", out_kind="checkpoint")
+
+    p = train.add_parser(
+        "dagger", help="DAgger: BC that asks its (built-in) demonstrator about the states the policy reaches"
+    )
+    _add_bc_args(p)
+    p.add_argument("--rounds", type=natural, default=None, help="rounds after the first BC fit (default 4)")
+    p.add_argument("--episodes", type=count, default=None, help="labelled rollouts per round (default 20)")
+    p.add_argument(
+        "--mc-episodes", type=count, default=None, help="validation episodes that pick the round (default 20)"
+    )
+    p.set_defaults(handler="shepherd_cli.commands:train_dagger", out_kind="checkpoint")
 
     p = train.add_parser("ddpg", help="DDPG on the env's hand-designed reward")
     p.add_argument("--out", required=True, help="checkpoint directory")
@@ -197,7 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="evaluate a policy on test episodes (Table III columns)")
     p.add_argument(
-        "--policy", required=True, help="planner | strombom | multi | random | bc:DIR | ddpg:DIR | al-irl:DIR"
+        "--policy",
+        required=True,
+        help="planner | strombom | multi | random | bc:DIR | dagger:DIR | ddpg:DIR | al-irl:DIR",
     )
     p.add_argument("--episodes", type=count, default=50)
     p.add_argument("--seed", type=seed, default=5000)

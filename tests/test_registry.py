@@ -21,7 +21,7 @@ def test_the_registry_lists_every_kind_that_checkpoints_policy_specs_and_the_cli
     from agents.policies import parse_spec
     from shepherd_cli.main import build_parser
 
-    assert KINDS == ("bc", "ddpg", "al-irl") and set(KINDS) == set(ALGORITHMS)
+    assert KINDS == ("bc", "dagger", "ddpg", "al-irl") and set(KINDS) == set(ALGORITHMS)
     state = {"w": torch.zeros(2)}
     meta = {"env_config": ENV.to_dict(), "network": {"obs_dim": 6, "act_dim": 2, "hidden": [4], "obs_scale": 1.0}}
     for kind in KINDS:
@@ -39,7 +39,7 @@ def test_the_registry_lists_every_kind_that_checkpoints_policy_specs_and_the_cli
         algorithm("bc").policy(tmp_path / "bc")
     with pytest.raises(ValueError, match="bad policy spec"):
         parse_spec(f"x:{tmp_path}")
-    with pytest.raises(ValueError, match="unknown algorithm 'x'; known: bc, ddpg, al-irl"):
+    with pytest.raises(ValueError, match="unknown algorithm 'x'; known: bc, dagger, ddpg, al-irl"):
         algorithm("x")
     train = next(a for a in build_parser()._actions if a.dest == "command").choices["train"]
     subcommands = next(a for a in train._actions if a.dest == "algo").choices
@@ -60,6 +60,10 @@ def _tiny_config(kind: str):
     config = algorithm(kind).config()
     if kind == "bc":
         return config(epochs=3)
+    if kind == "dagger":
+        from agents.bc import BCConfig
+
+        return config(bc=BCConfig(epochs=2), rounds=1, episodes=1, mc_episodes=1)
     ddpg = algorithm("ddpg").config()(learning_starts=64, buffer_size=2_000)
     if kind == "ddpg":
         return ddpg

@@ -9,6 +9,11 @@ A cell is a dict of fields; each job sorts them into env overrides (anything
   seed, in the checkpoint's own world unless env fields say otherwise.
 - ``al_irl``: record demonstrations of the default demonstrator (or load ``demos``), train hybrid AL-IRL with the
   seed as its training seed, and evaluate the chosen policy on ``episodes`` test episodes.
+- ``transfer``: train a Table III row (``row = "bc" | "ddpg" | "al-irl" | ...``, reproduce's configs) with
+  the seed as its training seed in the cell's world with ``contacts = train_contacts``, from the
+  default demonstrator's demonstrations there, and evaluate it on ``episodes`` test episodes in the
+  cell's world itself. The policy is kept in the folder ``store`` (``agents.sweeps.policy_store``),
+  so the cells that differ only in the world they test in train it once.
 
 Every row holds ``success_rate``, ``mean_steps``, ``reward_per_action`` and ``episodes``
 (``METRICS``); episode jobs add the contacts of the episode per kind (``contacts_sheep_sheep``,
@@ -91,6 +96,12 @@ def _env_config(env: Mapping[str, Any]) -> ShepherdConfig:
         return make_config(overrides.pop("preset", "open"), **overrides)
     except TypeError as exc:  # a value of the wrong type for its field
         raise ValueError(f"bad env field value: {exc}") from exc
+
+
+def _contact_means(summary: Mapping[str, Any]) -> dict[str, float]:
+    """The mean per episode of each contact kind (``CONTACT_COLUMNS``) from an evaluation summary."""
+    counted = summary.get("contacts", {})
+    return {f"contacts_{kind}": float(counted.get(kind, 0.0)) for kind in CONTACT_KINDS.values()}
 
 
 def _episode_row(config: ShepherdConfig, policy: Any, seed: int) -> dict[str, Any]:
@@ -228,6 +239,106 @@ def _run_al_irl(cell: CellFields, seed: int) -> dict[str, Any]:
     }
 
 
+# -- transfer (train once, evaluate in the cell's world) -----------------------------------------
+TRANSFER_BUDGETS = ("bc_epochs", "ddpg_steps")
+"""``ReproduceConfig`` budgets a transfer cell may set; AL-IRL's are ``al_irl.<field>`` / ``al_irl_pure.<field>``."""
+
+
+def _transfer_learning_fields() -> frozenset[str]:
+    from agents.irl.al_irl import ALIRLConfig
+
+    names = {f.name for f in dataclasses.fields(ALIRLConfig)} - AL_IRL_FIXED
+    return frozenset({*TRANSFER_BUDGETS, *(f"{group}.{n}" for group in ("al_irl", "al_irl_pure") for n in names)})
+
+
+def _transfer_plan(cell: CellFields, seed: int) -> tuple[str, ShepherdConfig, Any]:
+    """(row, training world, training config for ``seed``) of a transfer cell; ``ValueError`` if bad."""
+    from agents.evaluation.rows import LEARNED, ReproduceConfig, row_config
+
+    p = cell.params
+    if p["row"] not in LEARNED:
+        raise ValueError(f"transfer row must be one of {', '.join(LEARNED)}, got {p['row']!r}")
+    if not isinstance(p["train_contacts"], bool):
+        raise ValueError(f"transfer train_contacts must be true or false, got {p['train_contacts']!r}")
+    if not isinstance(p["store"], str) or not p["store"]:
+        raise ValueError(f"transfer store must be a folder name, got {p['store']!r}")
+    for name in ("demo_episodes", "episodes"):
+        if not isinstance(p[name], int) or isinstance(p[name], bool) or p[name] < 1:
+            raise ValueError(f"transfer {name} must be an integer >= 1, got {p[name]!r}")
+    budgets: dict[str, Any] = {"al_irl": {}, "al_irl_pure": {}}
+    for key, value in cell.learning.items():
+        group, _, name = key.partition(".")
+        if name:
+            budgets[group][name] = tuple(value) if isinstance(value, list) else value
+        else:
+            budgets[key] = value
+    try:
+        cfg = ReproduceConfig(**budgets)
+        for group, key in (("al_irl", "al-irl"), ("al_irl_pure", "al-irl-pure")):
+            if budgets[group]:  # settings of an AL-IRL row are checked whichever row the cell trains
+                row_config(key, cfg)
+        train_cfg = row_config(p["row"], cfg).with_seed(seed)
+    except TypeError as exc:  # a value of the wrong type for its field
+        raise ValueError(f"bad transfer budget: {exc}") from exc
+    return p["row"], _env_config({**cell.env, "contacts": p["train_contacts"]}), train_cfg
+
+
+def _check_transfer(cell: CellFields) -> None:
+    _transfer_plan(cell, 0)
+    _env_config(cell.env)
+
+
+def _run_transfer(cell: CellFields, seed: int) -> dict[str, Any]:
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    from agents.data.demonstrations import record_demonstrations
+    from agents.evaluation.metrics import evaluate
+    from agents.evaluation.rows import ROW
+    from agents.policies import load_policy
+    from agents.registry import algorithm
+    from agents.sweeps.policy_store import description_hash, stored_policy
+
+    torch.set_num_threads(1)  # one core per cell: the sweep's parallelism is across cells
+    p = cell.params
+    key, train_world, train_cfg = _transfer_plan(cell, seed)
+    entry = algorithm(ROW[key].kind)
+    description = {
+        "row": key,
+        "seed": seed,
+        "world": train_world.to_dict(),
+        "config": train_cfg.to_dict(),
+        "demonstrations": {"episodes": p["demo_episodes"], "first_seed": p["demo_seed"]} if entry.needs_demos else None,
+    }
+
+    def train(out: Path) -> None:
+        data: Any = train_world
+        if entry.needs_demos:
+            data = record_demonstrations(
+                train_world, n_episodes=p["demo_episodes"], seed=p["demo_seed"], progress=False
+            )
+        entry.train(train_cfg, data, out)
+
+    with threadpool_limits(1):  # reproducible K-means and matrix products, as reproduce's tasks
+        name = f"{key}-seed{seed}-{description_hash(description)}"
+        checkpoint, _ = stored_policy(p["store"], name, description, train)
+        world = _env_config(cell.env)
+        test = evaluate(
+            load_policy(f"{entry.kind}:{checkpoint}", world),
+            world,
+            episodes=p["episodes"],
+            seed=p["test_seed"],
+            progress=False,
+        ).summary()
+    return {
+        "success_rate": test["success_rate"],
+        "mean_steps": test["mean_steps"],
+        "reward_per_action": test["reward_per_action"],
+        "episodes": test["episodes"],
+        **_contact_means(test),
+    }
+
+
 JOBS: dict[str, Job] = {
     "simulate": Job("simulate", {"policy": "strombom"}, _run_simulate, _check_simulate, EPISODE_COLUMNS),
     "evaluate": Job("evaluate", {"policy": REQUIRED}, _run_evaluate, _check_evaluate, EPISODE_COLUMNS),
@@ -238,6 +349,22 @@ JOBS: dict[str, Job] = {
         _check_al_irl,
         AL_IRL_COLUMNS,
         _al_irl_learning_fields,
+    ),
+    "transfer": Job(
+        "transfer",
+        {
+            "row": REQUIRED,
+            "train_contacts": True,
+            "store": REQUIRED,
+            "demo_episodes": 20,
+            "demo_seed": 0,
+            "episodes": 50,
+            "test_seed": 5000,
+        },
+        _run_transfer,
+        _check_transfer,
+        EPISODE_COLUMNS,
+        _transfer_learning_fields,
     ),
 }
 

@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from agents.ray_runtime import run_tasks
-from agents.sweeps.jobs import CONTACT_COLUMNS, METRICS, TIMINGS, get_job, is_finite_number, run_cell
+from agents.sweeps.jobs import CONTACT_COLUMNS, JOBS, METRICS, TIMINGS, get_job, is_finite_number, run_cell
 from shepherd_phys.fileio import atomic_path, write_json_atomic
 from shepherd_phys.settings import check_finite, parse_value
 
@@ -99,7 +99,7 @@ class SweepSpec:
         if unknown:
             raise ValueError(f"unknown spec keys {sorted(unknown)}; a spec has {sorted(SPEC_KEYS)}")
         if not isinstance(data.get("job"), str):
-            raise ValueError('the spec needs job = "simulate" | "evaluate" | "al_irl"')
+            raise ValueError(f"the spec needs job = {' | '.join(repr(name) for name in JOBS)}")
         grid, fixed = data.get("grid") or {}, data.get("fixed") or {}
         if not isinstance(grid, Mapping) or not isinstance(fixed, Mapping):
             raise ValueError("grid and fixed must be tables of field = value(s)")
