@@ -42,10 +42,12 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from agents.checkpoint import check_hidden
 from agents.data.demonstrations import Demonstrations
 from agents.logger import Logger, NullLogger
 from agents.rl.networks import OBS_SCALE, Actor, ActorPolicy
 from agents.seeding import check_training_seed
+from shepherd_phys.config import check_int, check_real
 
 MAX_LR = 1.0
 """Largest accepted learning rate: beyond it SGD and Adam diverge on this loss."""
@@ -87,21 +89,19 @@ class BCConfig:
     def __post_init__(self) -> None:
         if self.variant not in ("paper", "library"):
             raise ValueError(f"BCConfig.variant must be 'paper' or 'library', got {self.variant!r}")
+        check_hidden(self.hidden, "BCConfig")
         for name in ("epochs", "batch_size", "torch_threads"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"BCConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if not (math.isfinite(self.lr) and 0 < self.lr <= MAX_LR):
-            raise ValueError(f"BCConfig.lr must be finite and in (0, {MAX_LR}], got {self.lr}")
-        if not (math.isfinite(self.obs_scale) and self.obs_scale > 0):
-            raise ValueError(f"BCConfig.obs_scale must be finite and > 0, got {self.obs_scale}")
-        if not 0 <= self.momentum < 1:
-            raise ValueError(f"BCConfig.momentum must be in [0, 1), got {self.momentum}")
-        if not (math.isfinite(self.weight_decay) and 0 <= self.weight_decay <= 1):
-            raise ValueError(f"BCConfig.weight_decay must be in [0, 1], got {self.weight_decay}")
-        if not 0 <= self.val_fraction < 1:
-            raise ValueError(f"BCConfig.val_fraction must be in [0, 1), got {self.val_fraction}")
-        if self.patience < 0:
-            raise ValueError(f"BCConfig.patience must be >= 0, got {self.patience}")
+            check_int(f"BCConfig.{name}", getattr(self, name), 1)
+        check_int("BCConfig.patience", self.patience, 0)
+        check_int("BCConfig.seed", self.seed, 0)
+        check_real("BCConfig.lr", self.lr, 0.0, MAX_LR, strict=True)
+        check_real("BCConfig.obs_scale", self.obs_scale, 0.0, strict=True)
+        check_real("BCConfig.weight_decay", self.weight_decay, 0.0, 1.0)
+        for name in ("momentum", "val_fraction"):  # in [0, 1)
+            if check_real(f"BCConfig.{name}", getattr(self, name), 0.0, 1.0) == 1.0:
+                raise ValueError(f"BCConfig.{name} must be in [0, 1), got 1.0")
+        if not isinstance(self.per_dog, bool):
+            raise ValueError(f"BCConfig.per_dog must be true or false, got {self.per_dog!r}")
 
     @classmethod
     def library(cls, **overrides: Any) -> BCConfig:

@@ -39,6 +39,7 @@ from agents.multi_dog import SharedActorPolicy
 from agents.rl.networks import ActorPolicy
 from agents.seeding import check_training_seed
 from shepherd_phys.builtin import BUILTIN_POLICIES, builtin_policy
+from shepherd_phys.config import check_int
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.policies import Policy
 from shepherd_phys.rollout import Episode, run_episode
@@ -67,10 +68,7 @@ class DAggerConfig:
 
     def __post_init__(self) -> None:
         for name in ("rounds", "episodes", "mc_episodes", "rollout_seed", "mc_seed", "seed"):
-            value = getattr(self, name)
-            low = 0 if name in ("rounds", "rollout_seed", "mc_seed", "seed") else 1
-            if not isinstance(value, int) or isinstance(value, bool) or value < low:
-                raise ValueError(f"DAggerConfig.{name} must be an integer >= {low}, got {value!r}")
+            check_int(f"DAggerConfig.{name}", getattr(self, name), 1 if name in ("episodes", "mc_episodes") else 0)
         if self.rounds * self.episodes > SEEDS_PER_TRAINING_SEED or self.mc_episodes > SEEDS_PER_TRAINING_SEED:
             raise ValueError(
                 f"DAggerConfig: rounds x episodes ({self.rounds * self.episodes}) and mc_episodes "

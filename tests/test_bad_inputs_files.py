@@ -298,7 +298,7 @@ def test_bc_with_a_diverging_learning_rate_exits_2_without_a_checkpoint(tmp_path
         )
         == 2
     )
-    assert "BCConfig.lr must be finite and in (0, 1.0], got 1e+30" in capsys.readouterr().err
+    assert "BCConfig.lr must be finite and in (0, 1] (a real number), got 1e+30" in capsys.readouterr().err
     assert not has_checkpoint(tmp_path / "bc")
 
 

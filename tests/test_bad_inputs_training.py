@@ -125,6 +125,38 @@ def test_integer_fields_stop_at_the_stated_limit(value: int) -> None:
     assert make_config(max_steps=MAX_INTEGER).task.max_steps == MAX_INTEGER
 
 
+def _learning_configs():
+    from agents.bc import BCConfig
+    from agents.dagger import DAggerConfig
+    from agents.rl.ddpg import DDPGConfig
+
+    return {"BCConfig": BCConfig, "DDPGConfig": DDPGConfig, "DAggerConfig": DAggerConfig}
+
+
+LEARNING_INTEGERS = {
+    "BCConfig": ("epochs", "batch_size", "patience", "seed"),
+    "DDPGConfig": ("total_steps", "batch_size", "seed"),
+    "DAggerConfig": ("rounds", "episodes", "mc_episodes", "seed", "mc_seed"),
+}
+LEARNING_REALS = {
+    "BCConfig": ("lr", "momentum", "obs_scale", "weight_decay", "val_fraction"),
+    "DDPGConfig": ("actor_lr", "gamma", "tau", "noise_std"),
+}
+NOT_A_NUMBER = [HUGE, -HUGE, float("nan"), float("inf"), True, "1", None]
+
+
+@pytest.mark.parametrize(
+    ("config", "field", "value"),
+    [
+        *((c, f, v) for c, fields in LEARNING_INTEGERS.items() for f in fields for v in [*NOT_A_NUMBER, 2.5]),
+        *((c, f, v) for c, fields in LEARNING_REALS.items() for f in fields for v in NOT_A_NUMBER),
+    ],
+)
+def test_learning_configs_refuse_every_bad_number_naming_the_field(config: str, field: str, value) -> None:
+    with pytest.raises(ValueError, match=rf"{config}[.:] ?{field} must"):
+        _learning_configs()[config](**{field: value})
+
+
 @pytest.mark.parametrize("size", [1e308, MAX_PADDOCK_SIZE * 1.01, float("inf")])
 def test_paddocks_beyond_the_stated_size_are_refused(size: float) -> None:
     with pytest.raises(ValueError, match=rf"paddock_size must be finite and in \(0, {MAX_PADDOCK_SIZE:g}\]"):

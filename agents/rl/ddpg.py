@@ -48,7 +48,7 @@ from agents.rl.networks import OBS_SCALE, Actor, ActorPolicy, Critic, MLPKernel,
 from agents.rl.replay import ReplayMemory
 from agents.rl.rewards import EnvReward, RewardFunction
 from agents.seeding import check_training_seed
-from shepherd_phys.config import check_int, check_real
+from shepherd_phys.config import MAX_INTEGER, check_int, check_real
 
 PLAIN_DDPG: dict[str, Any] = {
     "n_envs": 1,
@@ -144,8 +144,8 @@ class DDPGConfig:
         }
         for name, low in ints.items():
             value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < low:
-                raise ValueError(f"DDPGConfig: {name} must be an integer >= {low}, got {value!r}")
+            if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= MAX_INTEGER:
+                raise ValueError(f"DDPGConfig: {name} must be an integer >= {low} (and <= 2**53), got {value!r}")
         ranges = {
             "obs_scale": (0, math.inf),
             "actor_lr": (0, 1),
@@ -166,8 +166,8 @@ class DDPGConfig:
             if (
                 not isinstance(value, (int, float))
                 or isinstance(value, bool)
+                or not low <= value <= high  # before isfinite, which overflows on a 400-digit int
                 or not math.isfinite(value)
-                or not low <= value <= high
                 or (positive and value == 0)
             ):
                 raise ValueError(
