@@ -119,7 +119,7 @@ def test_transfer_trains_in_its_world_once_and_tests_in_the_cells_world(tmp_path
         ({"store": ""}, "store must be a folder name"),
         ({"episodes": 0}, "episodes must be an integer >= 1"),
         ({"demo_episodes": True}, "demo_episodes must be an integer >= 1"),
-        ({"bc_epochs": -1}, "epochs must be >= 1"),
+        ({"bc_epochs": -1}, "BCConfig.epochs must be an integer >= 1"),
         ({"al_irl.max_iterations": 0}, "max_iterations"),
         ({"n_sheep": 0}, "n_sheep"),
     ],
@@ -149,3 +149,33 @@ def test_shipped_contact_transfer_study_is_every_combination_over_five_seeds():
     first_half = cells[: len(cells) // 2]  # every policy is trained by a cell of the first half, tested on again after
     assert {c.fields["contacts"] for c in first_half} == {True}
     assert len({(c.fields["row"], c.fields["preset"], c.fields["train_contacts"], c.seed) for c in first_half}) == 60
+
+
+def test_the_studys_table_and_figure_come_from_the_sweeps_summary(tmp_path):
+    import importlib.util
+
+    from agents.sweeps.sweep import _record, write_outputs
+
+    spec = SweepSpec.from_dict(
+        {
+            "job": "transfer",
+            "seeds": [0, 1],
+            "fixed": {k: v for k, v in tiny_transfer(tmp_path / "policies").items() if k != "row"},
+            "grid": {"contacts": [True, False], "row": ["bc"], "preset": ["open"], "train_contacts": [True]},
+        }
+    )
+    out = tmp_path / "sweep"
+    rows = [_record(out, cell, "transfer", run_cell("transfer", cell.fields, cell.seed)) for cell in check_spec(spec)]
+    write_outputs(out, spec, rows, plots=False)
+    loader = importlib.util.spec_from_file_location(
+        "contact_transfer_plot", STUDY.with_name("contact_transfer_plot.py")
+    )
+    plot = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(plot)
+    summary = plot.read_summary(out)
+    assert set(summary) == {("bc", "open", True, True), ("bc", "open", True, False)}
+    assert all(cell["rows"] == 2 and cell["episodes"] == 4 for cell in summary.values())
+    text = plot.table(summary)
+    bc_open = next(line for line in text.splitlines() if line.startswith("| BC | open |"))
+    assert bc_open.count(" % [") == 2 and bc_open.count("—") == 2  # trained on, tested both ways; trained off: not run
+    assert plot.figure(summary, tmp_path / "fig.png").stat().st_size > 10_000
