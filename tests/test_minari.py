@@ -101,3 +101,29 @@ def test_cli_exports_and_trains_from_a_minari_dataset(datasets: Path) -> None:
         == 0
     )
     assert (datasets / "bc" / "checkpoint.json").is_file()
+
+
+@pytest.mark.parametrize(
+    ("description", "message"),
+    [
+        ("[" * 100_000 + "]" * 100_000, "nested more than"),
+        ('{"env_config": ' + "1" * 5000 + "}", "not shepherd-phys metadata"),
+        ("not json", "not shepherd-phys metadata"),
+        ("[1, 2]", "holds no shepherd-phys metadata"),
+    ],
+)
+def test_a_tampered_dataset_description_is_refused_in_one_line(datasets: Path, capsys, description, message) -> None:
+    import json
+
+    from agents.data.minari_data import export_minari
+    from shepherd_cli.main import main
+
+    export_minari(_demos(), "shepherd/tampered-v0")
+    path = datasets / "minari" / "shepherd" / "tampered-v0" / "data" / "metadata.json"
+    metadata = json.loads(path.read_text())
+    path.write_text(json.dumps({**metadata, "description": description}))
+    code = main(
+        ["train", "bc", "--demos", "minari:shepherd/tampered-v0", "--out", str(datasets / "bc"), "--epochs", "1"]
+    )
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and message in err and "tampered-v0" in err and len(err.splitlines()) == 1

@@ -22,6 +22,7 @@ import numpy as np
 
 from agents.data.demonstrations import Demonstrations
 from shepherd_phys.config import ShepherdConfig
+from shepherd_phys.fileio import parse_json
 from shepherd_phys.rollout import Episode
 
 
@@ -131,10 +132,8 @@ def import_minari(dataset_id: str) -> Demonstrations:
         )
     dataset = minari.load_dataset(dataset_id)
     source = f"Minari dataset {dataset_id!r}"
-    try:
-        metadata = json.loads(dataset.storage.metadata.get("description") or "")
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{source}: its description is not shepherd-phys metadata (JSON)") from exc
+    description = dataset.storage.metadata.get("description") or ""
+    metadata = parse_json(str(description), f"{source}: its description", "shepherd-phys metadata (JSON)")
     if not isinstance(metadata, dict) or "env_config" not in metadata:
         raise ValueError(f"{source}: its description holds no shepherd-phys metadata")
     try:

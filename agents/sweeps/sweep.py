@@ -55,7 +55,7 @@ import numpy as np
 
 from agents.ray_runtime import run_tasks
 from agents.sweeps.jobs import CONTACT_COLUMNS, JOBS, METRICS, TIMINGS, get_job, is_finite_number, run_cell
-from shepherd_phys.fileio import atomic_path, write_json_atomic
+from shepherd_phys.fileio import atomic_path, parse_json, write_json_atomic
 from shepherd_phys.settings import check_finite, parse_value
 
 try:
@@ -343,13 +343,10 @@ def finished_rows(out: Path) -> dict[str, dict[str, Any]]:
     rows, ignored = {}, []
     for path in sorted((out / "cells").glob("[!.]*.json")):
         try:
-            row = json.loads(_read_regular_file(path, MAX_ROW_BYTES, "cell file"))
+            row = parse_json(_read_regular_file(path, MAX_ROW_BYTES, "cell file").decode("utf-8"), "cell file")
             check_row(row, path.stem)
-        except (ValueError, OSError) as exc:  # a UnicodeDecodeError and a JSONDecodeError are ValueErrors
+        except (ValueError, OSError) as exc:  # a UnicodeDecodeError is a ValueError
             ignored.append(f"{path.name}: {exc}")
-            continue
-        except RecursionError:
-            ignored.append(f"{path.name}: nested too deeply")
             continue
         rows[path.stem] = row
     if ignored:
