@@ -544,11 +544,14 @@ def check_substep_motion(cfg: ShepherdConfig) -> None:
                 low, high = (low, mid) if bounce_gain(cfg, mid) * speed / mid <= allowed else (mid + 1, high)
             needed = low
         radius = "sheep_radius" if cfg.sheep.radius <= cfg.dog.radius else "dog_radius"
+        remedy = f"use substeps >= {needed:.6g} or a lower speed"
+        if not needed <= MAX_INTEGER:  # a radius so small that no integer number of substeps is enough
+            remedy = f"no number of substeps up to 2**53 is enough; use a larger {radius} or a lower speed"
         raise ValueError(
             f"{fastest}={speed:g} with elasticity={cfg.physics.elasticity:g} and substeps={cfg.physics.substeps} "
             f"moves a body up to {motion:.3g} per physics substep, more than {allowed:.3g} (the smallest body "
             f"radius, {radius}={smallest:g}, less the contact slop {contact_slop(cfg):.3g}), so bodies could pass "
-            f"through walls; use substeps >= {needed:.6g} or a lower speed"
+            f"through walls; {remedy}"
         )
 
 

@@ -175,7 +175,6 @@ def test_large_flocks_stay_inside(overrides, n_sheep, preset, seed):
         {"dog_speed": 6.0},
         {"substeps": 1},
         {"sheep_speed": 6.0},
-        {"dog_speed": 1e300},
         {"elasticity": 0.5},
         {"sheep_radius": 0.3},
         {"dog_speed": 2.0},
@@ -184,6 +183,15 @@ def test_large_flocks_stay_inside(overrides, n_sheep, preset, seed):
 )
 def test_motion_beyond_a_body_radius_per_substep_is_refused(overrides):
     with pytest.raises(ValueError, match="per physics substep.*use substeps >="):
+        make_config(**overrides)
+
+
+@pytest.mark.parametrize(
+    "overrides", [{"sheep_radius": 5e-324}, {"dog_radius": 1e-300}, {"sheep_radius": 1e-17}, {"dog_speed": 1e300}]
+)
+def test_settings_no_number_of_substeps_can_serve_say_so(overrides):
+    field = "dog_radius" if "dog_radius" in overrides else "sheep_radius"
+    with pytest.raises(ValueError, match=f"no number of substeps up to 2\\*\\*53 is enough; use a larger {field} or"):
         make_config(**overrides)
 
 
