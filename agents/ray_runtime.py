@@ -15,8 +15,9 @@ those processes still running and deletes the folder; the next start does the sa
 whose driver is gone (a ``kill -9``: Ray's agents outlive their driver, one of them listening).
 Finding those processes reads ``/proc`` (Linux; elsewhere a dead driver's leftovers stay).
 
-A cluster (``HOST:PORT``) is first tried with a plain TCP connect, as Ray itself retries an
-unreachable address for minutes; this checkout's ``shepherd_phys`` and ``agents`` go to its workers.
+A cluster (``HOST:PORT``) is first tried with a TCP connect and the opening of an HTTP/2 (gRPC)
+connection, as Ray itself retries an unreachable address, or one where some other server listens,
+for minutes; this checkout's ``shepherd_phys`` and ``agents`` go to its workers.
 """
 
 from __future__ import annotations
@@ -158,17 +159,44 @@ def _start_local(cpus: int) -> None:
 
 
 def _check_reachable(address: str) -> None:
-    """``ValueError``, within ``_CONNECT_TIMEOUT_S``, when nothing accepts a TCP connection at ``[ray://]HOST:PORT``."""
+    """``ValueError``, within about twice ``_CONNECT_TIMEOUT_S``, when nothing accepts a TCP connection at
+    ``[ray://]HOST:PORT`` or what does is no gRPC server (Ray's GCS and client server are; anything else
+    would leave ``ray.init`` retrying for minutes)."""
     host, sep, port = address.removeprefix("ray://").rpartition(":")
     if not sep or not host or not port.isdigit():
         raise ValueError(f"a Ray address is HOST:PORT (e.g. 10.0.0.5:6379), got {address!r}")
     try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=_CONNECT_TIMEOUT_S).close()
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=_CONNECT_TIMEOUT_S) as conn:
+            answer = _http2_answer(conn)
     except OSError as exc:
         reason = exc.strerror or str(exc) or type(exc).__name__
         raise ValueError(
             f"cannot reach a Ray cluster at {address} ({reason}); is `ray start --head` running there?"
         ) from None
+    if answer is not None:
+        raise ValueError(f"{address} answers, but not as a Ray cluster ({answer}); is this Ray's GCS port?")
+
+
+_HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes.fromhex("000000040000000000")
+"""HTTP/2's client connection preface and an empty SETTINGS frame (RFC 9113, 3.4): what a gRPC client sends first."""
+
+
+def _http2_answer(conn: socket.socket) -> str | None:
+    """None if the server on ``conn`` answers the HTTP/2 preface with a SETTINGS frame, as every gRPC server
+    does at once; else what it did instead."""
+    conn.sendall(_HTTP2_PREFACE)
+    head = b""
+    try:
+        while len(head) < 9:
+            chunk = conn.recv(9 - len(head))
+            if not chunk:
+                break
+            head += chunk
+    except TimeoutError:
+        return f"no HTTP/2 answer within {_CONNECT_TIMEOUT_S:g} s"
+    if len(head) == 9 and head[3] == 0x04:  # frame type SETTINGS
+        return None
+    return f"its first bytes {head[:9]!r} are not an HTTP/2 SETTINGS frame"
 
 
 def _root() -> Path:

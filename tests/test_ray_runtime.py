@@ -15,6 +15,7 @@ import socket
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -121,6 +122,43 @@ def test_unreachable_address_fails_fast_in_one_line():
         init_ray("head-without-port")
 
 
+def _serve_once(reply: bytes | None) -> int:
+    """A port where a server accepts one connection and sends ``reply`` (None: stays silent)."""
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+
+    def serve() -> None:
+        conn, _ = server.accept()
+        conn.recv(64)
+        if reply is not None:
+            conn.sendall(reply)
+            conn.close()
+        else:
+            time.sleep(5)
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server.getsockname()[1]
+
+
+@pytest.mark.parametrize(
+    ("reply", "why"),
+    [
+        (None, "no HTTP/2 answer within 1 s"),
+        (b"HTTP/1.1 400 Bad Request\r\n\r\n", "not an HTTP/2 SETTINGS frame"),
+        (b"", "not an HTTP/2 SETTINGS frame"),  # closes at once
+    ],
+)
+def test_an_address_where_another_server_listens_fails_fast_in_one_line(monkeypatch, reply, why):
+    monkeypatch.setattr(ray_runtime, "_CONNECT_TIMEOUT_S", 1.0)
+    port = _serve_once(reply)
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match=f"127.0.0.1:{port} answers, but not as a Ray cluster") as info:
+        init_ray(f"127.0.0.1:{port}")
+    assert why in str(info.value) and "\n" not in str(info.value) and time.monotonic() - t0 < 5
+    assert not ray.is_initialized()
+
+
 def test_sigterm_stops_the_drivers_ray(tmp_path):
     started = tmp_path / "started"
     driver = _driver(
@@ -184,6 +222,10 @@ def test_embedded_ray_listens_on_loopback_only(embedded):
     assert any(pid == os.getpid() for pid, _, _, _ in sockets), sockets  # the driver
     assert any(name == "ray::IDLE" for name in names), sockets  # the worker
     assert all(_loopback(address) for _, _, address, _ in sockets), sockets
+
+
+def test_a_real_gcs_passes_the_address_check(embedded):
+    ray_runtime._check_reachable(ray.get_runtime_context().gcs_address)  # raises if the probe misreads Ray
 
 
 def test_killed_drivers_ray_processes_are_gone(embedded):
