@@ -251,7 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ROW",
         help="run only these rows of Table III (demonstrator strombom bc bc-library ddpg ddpg-paper al-irl "
-        "al-irl-pure; the demonstrator always runs; default: all)",
+        "al-irl-pure, and dagger, only when asked; the demonstrator always runs; default: all but dagger)",
     )
     p.add_argument("--preset", default=None, help="world preset of the demonstrations: open | gate (default open)")
     p.add_argument("--workers", type=count, default=None, help="Ray workers, tasks at once (default: one per core)")

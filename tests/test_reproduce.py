@@ -11,7 +11,7 @@ import pytest
 
 from agents.evaluation import seed_stats
 from agents.evaluation.report import PAPER_TABLE_III, bar_checks, render_report
-from agents.evaluation.rows import LEARNED, QUICK, ROWS, ReproduceConfig, checkpoint_dir, row_config
+from agents.evaluation.rows import DEFAULT_ROWS, LEARNED, QUICK, ROWS, ReproduceConfig, checkpoint_dir, row_config
 
 
 @pytest.fixture(autouse=True)
@@ -61,7 +61,7 @@ def _fake_results(hybrid_steps=(210.0, 212.0, 214.0), pure_t=(40.0, 20.0, 7.0)) 
         "al-irl-pure": [225.0, 226.0, 227.0],
     }
     rows = []
-    for row in ROWS:
+    for row in (r for r in ROWS if r.key in steps):  # a default run: no opt-in row
         floor = {"expert_vs_mc": 2.5, "mc_vs_mc": 2.4}
         t = list(pure_t) if row.key == "al-irl-pure" else [40.0, 9.0, 3.0]
         runs = [
@@ -164,6 +164,7 @@ def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_pa
     from shepherd_cli.main import main
 
     out = tmp_path / "run"
+    learned = [key for key in LEARNED if key in DEFAULT_ROWS]  # a default run: no opt-in row
     assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
     report = (out / "report.md").read_text(encoding="utf-8")
     results = json.loads((out / "results.json").read_text(encoding="utf-8"))
@@ -178,13 +179,13 @@ def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_pa
         assert name in linked
     for rel in linked:
         assert (out / rel).stat().st_size > 0, rel
-    assert [row["key"] for row in results["rows"]] == [row.key for row in ROWS]
+    assert [row["key"] for row in results["rows"]] == list(DEFAULT_ROWS)
     for row in results["rows"]:
         assert (out / "videos" / f"{row['key']}.mp4").stat().st_size > 0
         assert row["seeds"] == ([0] if row["exact"] else list(range(QUICK.seeds)))
         for run in row["runs"]:
             assert run["test"]["per_episode"]["seeds"] == [5000, 5001, 5002, 5003, 5004]
-    for key in LEARNED:
+    for key in learned:
         for s in range(QUICK.seeds):
             assert (checkpoint_dir(out, key, s) / "checkpoint.json").is_file()
             assert (out / "logs" / key / f"seed{s}" / "scalars.csv").stat().st_size > 0
@@ -194,7 +195,7 @@ def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_pa
     assert {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json")} == stamps
     resumed = json.loads((out / "results.json").read_text())
     assert resumed["rows"] == results["rows"] and results["resumed_tasks"] == 0
-    assert resumed["resumed_tasks"] == len(LEARNED) * QUICK.seeds + 2  # so its wall time is not judged
+    assert resumed["resumed_tasks"] == len(learned) * QUICK.seeds + 2  # so its wall time is not judged
     assert _met(resumed, "reproduce within") is False
     # a forged task file is not merged: it is rerun
     forged = out / "tasks" / "bc" / "seed0.json"

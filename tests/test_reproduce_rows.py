@@ -6,7 +6,7 @@ import pytest
 
 from agents.evaluation import seed_stats
 from agents.evaluation.report import GATE_TARGETS, bar_checks
-from agents.evaluation.rows import LEARNED, ROW, ReproduceConfig, task_seeds
+from agents.evaluation.rows import LEARNED, OPT_IN, ROW, ReproduceConfig, task_seeds
 from shepherd_cli.main import main
 from shepherd_phys.config import make_config
 from tests.test_reproduce import _fake_results
@@ -24,7 +24,8 @@ def test_a_run_of_some_rows_holds_their_tasks_and_always_the_demonstrator() -> N
     assert task_seeds("al-irl", cfg) == [0, 1, 2]
     assert task_seeds("demonstrator", cfg) == [0]
     assert all(task_seeds(key, cfg) == [] for key in ROW if key not in cfg.rows)
-    assert all(task_seeds(key, ReproduceConfig(seeds=2)) == [0, 1] for key in LEARNED)  # default: every row
+    default = ReproduceConfig(seeds=2)
+    assert all(task_seeds(key, default) == ([] if key in OPT_IN else [0, 1]) for key in LEARNED)  # all but opt-in
 
 
 @pytest.mark.parametrize("rows", [("bogus",), ("bc", "BC"), (), ("al_irl",)])
@@ -72,3 +73,33 @@ def test_each_gate_target_can_fail(demo: float, success: float, steps: float, fa
     checks = {claim: met for claim, met, _ in bar_checks(_gate(_fake_results(), demo, success, steps))}
     assert not checks[failed]
     assert sum(not met for claim, met in checks.items() if not claim.startswith("reproduce within")) == 1
+
+
+def test_dagger_is_a_row_only_when_asked_and_refuses_a_persons_demonstrations(tmp_path, capsys) -> None:
+    from agents.data.demonstrations import record_demonstrations
+
+    assert "dagger" not in ReproduceConfig().rows and "dagger" in ReproduceConfig(rows=("dagger",)).rows
+    world = make_config(n_sheep=3, max_steps=30)
+    demos = record_demonstrations(world, n_episodes=2, seed=0, progress=False)
+    type(demos).from_episodes(demos.episodes(), world, "human").save(tmp_path / "human.npz")
+    args = ["reproduce", "--quick", "--rows", "dagger", "--demos", str(tmp_path / "human.npz"), "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "from 'human'" in err
+    assert not (tmp_path / "r" / "tasks").exists()
+
+
+@pytest.mark.slow
+def test_a_quick_gate_run_with_dagger_reports_its_success_target(tmp_path, capsys) -> None:
+    import json
+
+    out = tmp_path / "r"
+    assert (
+        main(["reproduce", "--quick", "--rows", "dagger", "--preset", "gate", "--out", str(out), "--no-progress"]) == 0
+    )
+    results = json.loads((out / "results.json").read_text())
+    assert [row["key"] for row in results["rows"]] == ["demonstrator", "dagger"]
+    run = results["rows"][1]["runs"][0]
+    assert run["training"]["chosen"] in (0, 1) and len(run["training"]["rounds"]) == 2  # QUICK: one round
+    claims = [claim for claim, _, _ in bar_checks(results)]
+    assert f"DAgger: IQM success ≥ {100 * GATE_TARGETS['learned_success']:.0f} %" in claims

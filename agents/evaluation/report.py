@@ -60,8 +60,9 @@ TARGETS = {
     "minutes_per_seed": 8.0,
 }
 """The bar a reproduce run in the open paddock is held to (issues 8, 17 and 18), judged over training seeds."""
-GATE_TARGETS = {"demonstrator_success": 0.95, "hybrid_success": 0.95, "ddpg_success": 0.90}
-"""The bar behind the ``gate`` fence (issue 19): success rates, the hybrid's IQM also at most the demonstrator's steps."""
+GATE_TARGETS = {"demonstrator_success": 0.95, "hybrid_success": 0.95, "ddpg_success": 0.90, "learned_success": 0.95}
+"""The bar behind the ``gate`` fence (issue 19): success rates, the hybrid's IQM also at most the demonstrator's steps;
+``learned_success`` for a learned row outside the issue's list (DAgger)."""
 
 EXACT_NOTE = (
     "Exact rows (the demonstrator and the Strömbom heuristic) are simulator replays: bit for bit the same on "
@@ -172,6 +173,8 @@ def gate_checks(rows: dict[str, dict[str, Any]]) -> list[tuple[str, bool, str]]:
     ]
     if "ddpg" in rows:
         checks.append(_success_check("DDPG (env reward)", rows["ddpg"], tg["ddpg_success"]))
+    if "dagger" in rows:  # not one of the issue's rows: a learned shepherd behind the fence all the same
+        checks.append(_success_check("DAgger", rows["dagger"], tg["learned_success"]))
     if "al-irl" in rows:
         row, demo_steps = rows["al-irl"], test["mean_steps"]
         checks.append(_success_check("hybrid AL-IRL", row, tg["hybrid_success"]))

@@ -246,6 +246,10 @@ def reproduce(
         source = f"loaded from `{demos_path}`"
     demos = Demonstrations.load(demos_path)
     _check_seed_roles(demos, cfg, demos_path)
+    if "dagger" in cfg.rows:
+        from agents.dagger import demonstrator_of
+
+        demonstrator_of(demos)  # refused now (a person's demonstrations), not in the task
     job = JobInput(out, cfg, demos_path, hashlib.sha256(demos_path.read_bytes()).hexdigest())
 
     tasks = [(key, seed) for key in LONGEST_FIRST for seed in task_seeds(key, cfg)]

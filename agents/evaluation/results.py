@@ -24,7 +24,13 @@ from agents.policies import load_policy
 from shepherd_phys.builtin import BUILTIN_POLICIES
 from shepherd_phys.fileio import atomic_path, write_json_atomic
 
-IMPROVEMENTS = (("al-irl", "bc"), ("al-irl", "demonstrator"), ("al-irl-pure", "demonstrator"), ("ddpg", "ddpg-paper"))
+IMPROVEMENTS = (
+    ("al-irl", "bc"),
+    ("al-irl", "demonstrator"),
+    ("al-irl-pure", "demonstrator"),
+    ("ddpg", "ddpg-paper"),
+    ("dagger", "bc"),
+)
 """The pairs (X, Y) whose probability of improvement P(X faster than Y) the report gives."""
 PROFILE_TAUS = np.linspace(0.0, 1.25, 126)
 """Thresholds of the performance profiles, in demonstrator-normalised speed."""

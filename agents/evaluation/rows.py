@@ -36,14 +36,29 @@ ROWS: tuple[Row, ...] = (
     Row("bc-library", "BC (imitation-library training)", "bc"),
     Row("ddpg", "DDPG (env reward)", "ddpg"),
     Row("ddpg-paper", "DDPG (env reward, the paper's settings)", "ddpg"),
+    Row("dagger", "DAgger (BC asking the demonstrator)", "dagger"),
     Row("al-irl", "Hybrid AL-IRL", "al-irl"),
     Row("al-irl-pure", "AL-IRL as published (pure)", "al-irl"),
 )
 """Table III's rows, in table order."""
 ROW = {row.key: row for row in ROWS}
 LEARNED = tuple(row.key for row in ROWS if row.kind is not None)
-LONGEST_FIRST = ("al-irl-pure", "al-irl", "ddpg", "ddpg-paper", "bc-library", "bc", "demonstrator", "strombom")
+LONGEST_FIRST = (
+    "al-irl-pure",
+    "al-irl",
+    "dagger",
+    "ddpg",
+    "ddpg-paper",
+    "bc-library",
+    "bc",
+    "demonstrator",
+    "strombom",
+)
 """The order tasks are handed to the workers (longest first keeps both cores busy to the end)."""
+OPT_IN = ("dagger",)
+"""Rows a run holds only when asked (``--rows``): DAgger is not in the paper, asks a built-in
+demonstrator (not a person) and would take the default run past its time budget."""
+DEFAULT_ROWS = tuple(row.key for row in ROWS if row.key not in OPT_IN)
 
 
 @dataclass(frozen=True)
@@ -68,13 +83,16 @@ class ReproduceConfig:
     """Overrides of the hybrid ``ALIRLConfig`` (empty: its defaults)."""
     al_irl_pure: dict[str, Any] = field(default_factory=dict)
     """Overrides of ``ALIRLConfig.pure()`` (empty: its defaults)."""
+    dagger: dict[str, Any] = field(default_factory=dict)
+    """Overrides of ``DAggerConfig`` (empty: its defaults; its BC takes ``bc_epochs``)."""
     workers: int = 0
     """Ray workers (tasks at once); 0: one per CPU core."""
     world: dict[str, Any] = field(default_factory=dict)
     """World settings (``shepherd_phys.settings``) the demonstrations are recorded in; every row learns
     and is tested in the demonstrations' world."""
-    rows: tuple[str, ...] = tuple(row.key for row in ROWS)
-    """The rows to run (keys of ``ROW``); the demonstrator always runs, since every ratio target is to it."""
+    rows: tuple[str, ...] = DEFAULT_ROWS
+    """The rows to run (keys of ``ROW``; default: all but ``OPT_IN``); the demonstrator always runs, since every
+    ratio target is to it."""
 
     def __post_init__(self) -> None:
         for name, low in (("seeds", 1), ("demo_episodes", 1), ("test_episodes", 1), ("demo_seed", 0), ("workers", 0)):
@@ -105,6 +123,7 @@ QUICK = ReproduceConfig(
         "kmeans_n_init": 1,
     },
     al_irl_pure={"max_iterations": 2, "ddpg_steps": 800, "mc_episodes": 2, "k": 20, "kmeans_n_init": 1},
+    dagger={"rounds": 1, "episodes": 2, "mc_episodes": 2},
 )
 """A smoke run of a minute or so that still writes every file (two seeds, so the statistics have a spread)."""
 
@@ -112,6 +131,7 @@ QUICK = ReproduceConfig(
 def row_config(key: str, cfg: ReproduceConfig) -> Any:
     """The training config of learned row ``key`` for training seed 0 (``with_seed(s)`` gives seed s)."""
     from agents.bc import BCConfig
+    from agents.dagger import DAggerConfig
     from agents.irl.al_irl import ALIRLConfig
     from agents.rl.ddpg import DDPGConfig
 
@@ -121,6 +141,8 @@ def row_config(key: str, cfg: ReproduceConfig) -> Any:
         return BCConfig(**epochs)
     if key == "bc-library":
         return BCConfig.library(**epochs)
+    if key == "dagger":
+        return DAggerConfig(bc=BCConfig(**epochs), **cfg.dagger)
     if key == "ddpg":
         return DDPGConfig(**steps)
     if key == "ddpg-paper":
