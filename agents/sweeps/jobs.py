@@ -262,9 +262,9 @@ def _transfer_plan(cell: CellFields, seed: int) -> tuple[str, ShepherdConfig, An
         raise ValueError(f"transfer train_contacts must be true or false, got {p['train_contacts']!r}")
     if not isinstance(p["store"], str) or not p["store"]:
         raise ValueError(f"transfer store must be a folder name, got {p['store']!r}")
-    for name in ("demo_episodes", "episodes"):
-        if not isinstance(p[name], int) or isinstance(p[name], bool) or p[name] < 1:
-            raise ValueError(f"transfer {name} must be an integer >= 1, got {p[name]!r}")
+    for name, low in (("demo_episodes", 1), ("episodes", 1), ("demo_seed", 0), ("test_seed", 0)):
+        if not isinstance(p[name], int) or isinstance(p[name], bool) or p[name] < low:
+            raise ValueError(f"transfer {name} must be an integer >= {low}, got {p[name]!r}")
     budgets: dict[str, Any] = {"al_irl": {}, "al_irl_pure": {}}
     for key, value in cell.learning.items():
         group, _, name = key.partition(".")
