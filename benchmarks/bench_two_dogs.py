@@ -12,7 +12,7 @@ For each flock size N in ``--sheep``:
      flattened to the (D, 2) action flattened, played in the Gymnasium env;
    - shared: ``BCConfig(per_dog=True).with_seed(s)``, one policy fitted on each dog's row -> that
      dog's action (both dogs' pairs pooled), played in the PettingZoo ``parallel_env`` with each
-     agent on its own observation (``agents.multi_dog.evaluate_parallel``);
+     agent on its own observation (``agents.evaluation.metrics.evaluate(..., parallel=True)``);
 
    - with ``--algos dagger`` (or ``bc dagger``) also DAgger, ``DAggerConfig(bc=...).with_seed(s)``
      (``train dagger [--per-dog] --seed s``): the team heuristic labels the states each round's
@@ -49,7 +49,7 @@ from agents.dagger import DAggerConfig
 from agents.data.demonstrations import record_demonstrations
 from agents.evaluation.metrics import evaluate
 from agents.evaluation.seed_stats import aggregate, format_interval
-from agents.multi_dog import SharedActorPolicy, evaluate_parallel
+from agents.multi_dog import SharedActorPolicy
 from agents.policies import load_policy
 from agents.registry import algorithm
 from shepherd_phys.settings import world_config
@@ -74,8 +74,9 @@ def test(spec: str, env_config: Any, args: argparse.Namespace) -> dict[str, Any]
     """``evaluate --policy SPEC --episodes E --seed S`` in ``env_config``: its summary and the interface it used."""
     policy = load_policy(spec, env_config)
     shared = isinstance(policy, SharedActorPolicy)
-    run = evaluate_parallel if shared else evaluate
-    result, cost = timed(lambda: run(policy, env_config, episodes=args.episodes, seed=args.seed, progress=False))
+    result, cost = timed(
+        lambda: evaluate(policy, env_config, episodes=args.episodes, seed=args.seed, progress=False, parallel=shared)
+    )
     summary = result.summary()
     return {
         "interface": "pettingzoo" if shared else "gymnasium",
@@ -150,7 +151,7 @@ def table(report: dict[str, Any]) -> str:
             + " | ".join(["—"] * seeds)
             + f" | {h['mean_steps']:.1f} (deterministic: one run) | {pct(h['success_rate'])} |"
         )
-        for (algo, name), where in itertools.product(report["args"]["algos"], INTERFACES.items()):
+        for algo, (name, where) in itertools.product(report["args"]["algos"], INTERFACES.items()):
             key, label = f"{algo}-{name}", f"{'BC' if algo == 'bc' else 'DAgger'} {name}"
             if f"{key}_stats" not in cell:
                 continue

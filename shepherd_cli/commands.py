@@ -435,7 +435,7 @@ def evaluate(args: argparse.Namespace) -> int:
     dog on its own row; every other policy in the Gymnasium env."""
     from agents.evaluation.metrics import TABLE_HEADER
     from agents.evaluation.metrics import evaluate as run_evaluation
-    from agents.multi_dog import SharedActorPolicy, evaluate_parallel
+    from agents.multi_dog import SharedActorPolicy
     from agents.policies import load_policy
     from shepherd_phys.settings import world_config
 
@@ -450,13 +450,14 @@ def evaluate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     shared = isinstance(policy, SharedActorPolicy)
-    result = (evaluate_parallel if shared else run_evaluation)(
+    result = run_evaluation(
         policy,
         env_config,
         episodes=args.episodes,
         seed=args.seed,
         progress=not getattr(args, "no_progress", False),
         video=args.video,
+        parallel=shared,
     )
     summary = {"spec": args.policy, "interface": "pettingzoo" if shared else "gymnasium", **result.summary()}
     if args.json:

@@ -10,7 +10,8 @@ import torch
 
 from agents.bc import BCConfig, _pairs, save_bc, train_bc
 from agents.data.demonstrations import record_demonstrations
-from agents.multi_dog import SharedActorPolicy, evaluate_parallel
+from agents.evaluation.metrics import evaluate
+from agents.multi_dog import SharedActorPolicy
 from agents.policies import load_policy
 from shepherd_cli.main import main
 from shepherd_phys.builtin import builtin_policy
@@ -61,7 +62,7 @@ def test_shared_bc_is_fitted_on_every_dogs_row_and_plays_in_the_parallel_env(dem
     assert isinstance(policy, SharedActorPolicy) and (policy.actor.obs_dim, policy.actor.act_dim) == (8, 2)
     summary = _evaluate(checkpoints["shared"], capsys)
     assert summary["interface"] == "pettingzoo" and summary["episodes"] == 2
-    result = evaluate_parallel(policy, WORLD, episodes=2, seed=5000, progress=False)
+    result = evaluate(policy, WORLD, episodes=2, seed=5000, progress=False, parallel=True)
     assert summary["per_episode"]["steps"] == result.steps.tolist()
 
 

@@ -105,13 +105,16 @@ def evaluate(
     seed: int = DEFAULT_TEST_SEED,
     progress: bool = True,
     video: str | Path | None = None,
+    parallel: bool = False,
 ) -> EvalResult:
     """Run ``episodes`` test episodes on seeds ``seed, seed+1, ...`` and collect the metrics.
 
     The episodes run in a batched env when the policy can act there
     (``shepherd_phys.batch_rollout.batchable``), else one after another on a single env; the
-    episodes are the same either way. With ``video``, the first episode is run on a single env
-    and rendered to that MP4 file.
+    episodes are the same either way. With ``parallel``, they run in the PettingZoo
+    ``parallel_env`` instead, every dog acting with ``policy`` on its own row (a policy shared by
+    the dogs, ``agents.multi_dog``). With ``video``, the first episode is run on a single env and
+    rendered to that MP4 file.
     """
     from shepherd_phys.batch_rollout import rollout_episodes
     from shepherd_phys.env import ShepherdEnv
@@ -119,19 +122,24 @@ def evaluate(
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if parallel:  # PettingZoo is the optional extra "multi": imported only when asked for
+        from shepherd_phys.parallel import ShepherdParallelEnv
+        from shepherd_phys.parallel_rollout import run_parallel_episode, run_parallel_episodes
     results: list[Episode] = []
     if video is not None:
         from shepherd_phys.video import VideoRecorder
 
-        env = ShepherdEnv(env_config, render_mode="rgb_array")
+        env: Any = ShepherdEnv(env_config, render_mode="rgb_array")
+        env, run_one = (ShepherdParallelEnv(env), run_parallel_episode) if parallel else (env, run_episode)
         try:
             with VideoRecorder(video, fps=env.metadata["render_fps"]) as recorder:
-                results.append(run_episode(env, policy, seed, frame_sink=recorder.add))
+                results.append(run_one(env, policy, seed, frame_sink=recorder.add))
         finally:
             env.close()
     if episodes > len(results):
-        first = seed + len(results)
-        results += rollout_episodes(
-            env_config, policy, episodes - len(results), first, progress=progress, desc=f"evaluate {policy.name}"
-        )
+        first, n, desc = seed + len(results), episodes - len(results), f"evaluate {policy.name}"
+        if parallel:
+            results += run_parallel_episodes(env_config, policy, n, first, progress, desc)
+        else:
+            results += rollout_episodes(env_config, policy, n, first, progress=progress, desc=desc)
     return EvalResult(policy=policy.name, episodes=results)
