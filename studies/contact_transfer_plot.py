@@ -73,9 +73,10 @@ def figure(summary: dict, path: Path) -> Path:
         ax.set_xticks(range(len(groups)), [f"{ROWS[r]}\n{w}" for r, w in groups], fontsize=8)
         ax.set_ylabel(label)
         if metric == "success_rate":
-            ax.set_ylim(0, 1.05)
+            ax.set_ylim(0, 1.3)  # room above the bars for the legend
+            ax.set_yticks([0, 0.2, 0.4, 0.6, 0.8, 1.0])
         ax.grid(alpha=0.3, axis="y")
-    fig.axes[0].legend(fontsize=7, ncol=4, title="body contacts", title_fontsize=7)
+    fig.axes[0].legend(fontsize=7, ncol=4, loc="upper center", title="body contacts", title_fontsize=7)
     seeds = max(int(c["rows"]) for c in summary.values())
     fig.suptitle(f"Policies trained with body contacts on or off, tested both ways ({seeds} training seeds, 95 % CI)")
     return save_figure(fig, path)
