@@ -30,6 +30,7 @@ seed and IQM steps <= the heuristic's). Writes everything, with wall and CPU sec
 ``OUT/bench_two_dogs.json`` (rewritten after every run).
 
     OMP_NUM_THREADS=1 python benchmarks/bench_two_dogs.py [--sheep 50 100] [--seeds 5] [--algos bc dagger] \
+        [--interfaces centralised shared] \
         [--variant paper|library] [--demo-episodes 20] [--episodes 50] [--seed 5000] [--out renders/two_dogs]
 """
 
@@ -107,7 +108,7 @@ def flock(n_sheep: int, args: argparse.Namespace, report: dict[str, Any], save: 
         flush=True,
     )
     base = BCConfig.library() if args.variant == "library" else BCConfig()
-    for algo, name in itertools.product(args.algos, INTERFACES):
+    for algo, name in itertools.product(args.algos, args.interfaces):
         bc = dataclasses.replace(base, per_dog=name == "shared")
         cfg = bc if algo == "bc" else DAggerConfig(bc=bc)
         key = f"{algo}-{name}"
@@ -151,7 +152,8 @@ def table(report: dict[str, Any]) -> str:
             + " | ".join(["—"] * seeds)
             + f" | {h['mean_steps']:.1f} (deterministic: one run) | {pct(h['success_rate'])} |"
         )
-        for algo, (name, where) in itertools.product(report["args"]["algos"], INTERFACES.items()):
+        for algo, name in itertools.product(report["args"]["algos"], report["args"]["interfaces"]):
+            where = INTERFACES[name]
             key, label = f"{algo}-{name}", f"{'BC' if algo == 'bc' else 'DAgger'} {name}"
             if f"{key}_stats" not in cell:
                 continue
@@ -179,6 +181,7 @@ def main() -> None:
     parser.add_argument("--sheep", type=int, nargs="+", default=[50, 100])
     parser.add_argument("--seeds", type=int, default=5, help="training seeds 0..K-1 (default %(default)s)")
     parser.add_argument("--algos", nargs="+", choices=("bc", "dagger"), default=["bc"], help="what learns")
+    parser.add_argument("--interfaces", nargs="+", choices=tuple(INTERFACES), default=list(INTERFACES))
     parser.add_argument("--variant", choices=("paper", "library"), default="paper", help="BC variant (train bc's)")
     parser.add_argument("--demo-episodes", type=int, default=20)
     parser.add_argument("--demo-seed", type=int, default=0)
