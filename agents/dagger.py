@@ -78,6 +78,16 @@ class DAggerConfig:
         if not isinstance(self.bc, BCConfig):
             raise ValueError(f"DAggerConfig.bc must be a BCConfig, got {self.bc!r}")
 
+    @property
+    def first_rollout_seed(self) -> int:
+        """The seed of round 1's first rollout (round r's follow at ``episodes`` apart)."""
+        return self.rollout_seed + SEEDS_PER_TRAINING_SEED * self.seed
+
+    @property
+    def first_mc_seed(self) -> int:
+        """The seed of the first validation episode."""
+        return self.mc_seed + SEEDS_PER_TRAINING_SEED * self.seed
+
     def to_dict(self) -> dict[str, Any]:
         return {**dataclasses.asdict(self), "bc": self.bc.to_dict()}
 
@@ -160,19 +170,18 @@ def train_dagger(
     logger = logger or NullLogger()
     demonstrator = demonstrator_of(demos)
     env_config = demos.env_config()
-    offset = SEEDS_PER_TRAINING_SEED * cfg.seed
     data, rounds, fits = demos, [], []
     for r in tqdm(range(cfg.rounds + 1), desc="dagger", disable=not progress):
         rollout_success = None
         if r > 0:
-            seed = cfg.rollout_seed + offset + (r - 1) * cfg.episodes
+            seed = cfg.first_rollout_seed + (r - 1) * cfg.episodes
             new, rollout_success = labelled_rollouts(
                 as_policy(fits[-1], cfg.bc.per_dog), demonstrator, env_config, cfg.episodes, seed
             )
             data = data.extend(new)
         fits.append(train_bc(data, cfg.bc, progress=False))
         check = evaluate(
-            as_policy(fits[-1], cfg.bc.per_dog), env_config, cfg.mc_episodes, cfg.mc_seed + offset, progress=False
+            as_policy(fits[-1], cfg.bc.per_dog), env_config, cfg.mc_episodes, cfg.first_mc_seed, progress=False
         )
         rounds.append(
             {

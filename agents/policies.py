@@ -58,7 +58,7 @@ def check_dogs(spec: str, checkpoint: Checkpoint, env_config: ShepherdConfig) ->
     from shepherd_phys.layout import ObservationLayout
 
     config = checkpoint.meta.get("config")
-    bc = config.get("bc", config) if isinstance(config, dict) and checkpoint.kind == "dagger" else config
+    bc = config.get("bc", config) if isinstance(config, dict) else config  # DAgger and AL-IRL nest their BC's
     per_dog = isinstance(bc, dict) and bc.get("per_dog") is True
     trained, world = (ObservationLayout(c.dog.n_dogs) for c in (checkpoint.env_config(), env_config))
     network: dict[str, Any] = checkpoint.meta["network"]

@@ -155,7 +155,7 @@ def _run_dagger(
         "text": f"{cfg.rounds} rounds of {cfg.episodes} labelled rollouts ({result.rounds[-1]['pairs']} pairs in "
         f"all, {'one network shared by the dogs' if cfg.bc.per_dog else 'centralised'}); returned round "
         f"{result.chosen} (validation success {chosen['validation_success']:.0%}, "
-        f"{chosen['validation_steps']:.1f} steps, on seeds {cfg.mc_seed + 1000 * cfg.seed}..)",
+        f"{chosen['validation_steps']:.1f} steps, on seeds {cfg.first_mc_seed}..)",
     }
     return result, summary
 

@@ -173,16 +173,24 @@ def _al_irl_learning_fields() -> frozenset[str]:
     return frozenset(names)
 
 
+def _nest(learning: Mapping[str, Any], groups: tuple[str, ...]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """Learning fields split into the top-level ones and, per group, its ``group.field`` ones (lists as tuples)."""
+    top: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {group: {} for group in groups}
+    for key, value in learning.items():
+        group, _, name = key.partition(".")
+        if name:
+            nested[group][name] = tuple(value) if isinstance(value, list) else value
+        else:
+            top[key] = value
+    return top, nested
+
+
 def _al_irl_config(cell: CellFields, seed: int) -> Any:
     from agents.irl.al_irl import ALIRLConfig
 
     base = ALIRLConfig.pure() if cell.params["pure"] else ALIRLConfig()
-    top = {k: v for k, v in cell.learning.items() if "." not in k}
-    nested: dict[str, dict[str, Any]] = {"bc": {}, "ddpg": {}}
-    for key, value in cell.learning.items():
-        if "." in key:
-            group, name = key.split(".", 1)
-            nested[group][name] = tuple(value) if isinstance(value, list) else value
+    top, nested = _nest(cell.learning, ("bc", "ddpg"))
     try:
         return dataclasses.replace(
             base,
@@ -265,13 +273,8 @@ def _transfer_plan(cell: CellFields, seed: int) -> tuple[str, ShepherdConfig, An
     for name, low in (("demo_episodes", 1), ("episodes", 1), ("demo_seed", 0), ("test_seed", 0)):
         if not isinstance(p[name], int) or isinstance(p[name], bool) or p[name] < low:
             raise ValueError(f"transfer {name} must be an integer >= {low}, got {p[name]!r}")
-    budgets: dict[str, Any] = {"al_irl": {}, "al_irl_pure": {}}
-    for key, value in cell.learning.items():
-        group, _, name = key.partition(".")
-        if name:
-            budgets[group][name] = tuple(value) if isinstance(value, list) else value
-        else:
-            budgets[key] = value
+    top, nested = _nest(cell.learning, ("al_irl", "al_irl_pure"))
+    budgets: dict[str, Any] = {**top, **nested}
     try:
         cfg = ReproduceConfig(**budgets)
         for group, key in (("al_irl", "al-irl"), ("al_irl_pure", "al-irl-pure")):

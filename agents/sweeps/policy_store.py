@@ -21,7 +21,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from shepherd_phys.fileio import parse_json, write_json_atomic
+from shepherd_phys.fileio import read_json, write_json_atomic
 
 KEY_FILE = "key.json"
 MAX_KEY_BYTES = 1_000_000
@@ -37,11 +37,9 @@ def _matches(entry: Path, description: Mapping[str, Any]) -> bool:
     key = entry / KEY_FILE
     if entry.is_symlink() or not entry.is_dir() or key.is_symlink() or not key.is_file():
         return False
-    if key.stat().st_size > MAX_KEY_BYTES:
-        return False
     try:
-        stored = parse_json(key.read_text(encoding="utf-8"), str(key))
-    except (ValueError, UnicodeDecodeError):
+        stored = read_json(key, MAX_KEY_BYTES)
+    except ValueError:  # too large, not UTF-8 or not JSON
         return False
     return stored == json.loads(json.dumps(description))
 
