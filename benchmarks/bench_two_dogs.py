@@ -27,11 +27,12 @@ they ran), the IQM over seeds of the per-seed mean steps (``rliable.metrics.aggr
 95 % bootstrap CI, ``agents.evaluation.seed_stats``), the mean success over seeds, and the team
 heuristic on the same test episodes; then each row against the target (100 % success in every
 seed and IQM steps <= the heuristic's). Writes everything, with wall and CPU seconds per step, to
-``OUT/bench_two_dogs.json`` (rewritten after every run).
+``OUT/bench_two_dogs.json`` (rewritten after every run; ``--resume`` reuses the runs it holds when the
+settings that shape them match).
 
     OMP_NUM_THREADS=1 python benchmarks/bench_two_dogs.py [--sheep 50 100] [--seeds 5] [--algos bc dagger] \
         [--interfaces centralised shared] \
-        [--variant paper|library] [--demo-episodes 20] [--episodes 50] [--seed 5000] [--out renders/two_dogs]
+        [--variant paper|library] [--demo-episodes 20] [--episodes 50] [--seed 5000] [--out renders/two_dogs] [--resume]
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ from agents.evaluation.seed_stats import aggregate, format_interval
 from agents.multi_dog import SharedActorPolicy
 from agents.policies import load_policy
 from agents.registry import algorithm
+from shepherd_phys.fileio import atomic_path, read_json
 from shepherd_phys.settings import world_config
 
 N_DOGS = 2
@@ -89,8 +91,37 @@ def test(spec: str, env_config: Any, args: argparse.Namespace) -> dict[str, Any]
     }
 
 
-def flock(n_sheep: int, args: argparse.Namespace, report: dict[str, Any], save: Callable[[], None]) -> None:
-    """Demonstrations, the heuristic, and BC over seeds in both interfaces at ``n_sheep`` sheep."""
+SHAPING = ("variant", "demo_episodes", "demo_seed", "episodes", "seed")
+"""The arguments that shape a run's result: ``--resume`` reuses a run only where they all match."""
+
+
+def finished_runs(path: Path, args: argparse.Namespace) -> dict[tuple[str, str, int], dict[str, Any]]:
+    """Runs ``(N, key, seed) -> run`` of an earlier ``bench_two_dogs.json`` whose shaping arguments
+    are this call's (none when the file is missing or was written with other settings)."""
+    if not path.exists():
+        return {}
+    earlier = read_json(path)
+    if any(earlier["args"].get(name) != getattr(args, name) for name in SHAPING):
+        print(f"--resume: {path} was written with other settings; rerunning everything", flush=True)
+        return {}
+    return {
+        (n_sheep, key, run["seed"]): run
+        for n_sheep, cell in earlier["flocks"].items()
+        for key, runs in cell.items()
+        if isinstance(runs, list)
+        for run in runs
+    }
+
+
+def flock(
+    n_sheep: int,
+    args: argparse.Namespace,
+    report: dict[str, Any],
+    save: Callable[[], None],
+    finished: dict[tuple[str, str, int], dict[str, Any]],
+) -> None:
+    """Demonstrations, the heuristic, and BC over seeds in both interfaces at ``n_sheep`` sheep
+    (reusing ``finished`` runs)."""
     out = Path(args.out) / f"N{n_sheep}"
     env_config = world_config({"n_sheep": n_sheep, "n_dogs": N_DOGS})
     demos, cost = timed(
@@ -114,6 +145,10 @@ def flock(n_sheep: int, args: argparse.Namespace, report: dict[str, Any], save: 
         key = f"{algo}-{name}"
         runs = cell[key] = []
         for seed in range(args.seeds):
+            if (run := finished.get((str(n_sheep), key, seed))) is not None:
+                runs.append(run)
+                print(f"  {key} seed {seed}: {pct(run['success_rate'])}, {run['mean_steps']:.1f} steps (reused)")
+                continue
             directory = out / key / f"seed_{seed}"
             trained = algorithm(algo).train(cfg.with_seed(seed), demos, directory)
             run = {"seed": seed, "train_wall_s": trained.seconds}
@@ -188,18 +223,21 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=50, help="test episodes (default %(default)s)")
     parser.add_argument("--seed", type=int, default=5000, help="first test seed (default %(default)s)")
     parser.add_argument("--out", default="renders/two_dogs", help="checkpoints, demonstrations and the JSON")
+    parser.add_argument("--resume", action="store_true", help="reuse the runs OUT/bench_two_dogs.json already has")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     report: dict[str, Any] = {"args": vars(args), "flocks": {}}
     path = out / "bench_two_dogs.json"
+    finished = finished_runs(path, args) if args.resume else {}
 
-    def save() -> None:
-        path.write_text(json.dumps(report, indent=1, default=float))
+    def save() -> None:  # atomically, so that a killed run leaves a JSON --resume can read
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(report, indent=1, default=float))
 
     start = time.perf_counter()
     for n_sheep in args.sheep:
-        flock(n_sheep, args, report, save)
+        flock(n_sheep, args, report, save, finished)
     report["wall_s"] = time.perf_counter() - start
     report["cpu_s"] = time.process_time()
     save()
