@@ -28,10 +28,9 @@ from typing import Any
 import numpy as np
 from rliable.metrics import aggregate_iqm
 
-from agents.evaluation.metrics import DEFAULT_TEST_SEED
+from agents.evaluation.metrics import DEFAULT_TEST_SEED, evaluate
 from agents.registry import algorithm
 from agents.rl.ddpg import DDPGConfig
-from shepherd_phys.batch_rollout import rollout_episodes
 from shepherd_phys.builtin import builtin_policy
 from shepherd_phys.config import make_config
 from shepherd_phys.env import PROGRESS_REWARD, SUCCESS_REWARD
@@ -45,13 +44,12 @@ def closed_form(steps: int, gamma: float) -> float:
 
 def episode_figures(policy: Any, env_config: Any, episodes: int, seed: int, gamma: float) -> dict[str, Any]:
     """Per-episode steps, success, discounted return and steps that did not get closer."""
-    played = rollout_episodes(env_config, policy, episodes, seed, progress=False)
-    returns = [float(gamma ** np.arange(len(e.rewards)) @ e.rewards) for e in played]
+    result = evaluate(policy, env_config, episodes, seed, progress=False)
     return {
-        "steps": [len(e.rewards) for e in played],
-        "success": [bool(e.success) for e in played],
-        "returns": returns,
-        "not_closer": [int(np.sum(e.rewards < 0)) for e in played],
+        "steps": result.steps.tolist(),
+        "success": result.successes.tolist(),
+        "returns": [float(gamma ** np.arange(len(e.rewards)) @ e.rewards) for e in result.episodes],
+        "not_closer": [int(np.sum(e.rewards < 0)) for e in result.episodes],
     }
 
 
