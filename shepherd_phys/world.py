@@ -16,6 +16,7 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 from pymunk._chipmunk import ffi, lib
+from scipy.spatial import cKDTree
 
 from shepherd_phys.config import Polygon, Segment, ShepherdConfig, contact_slop
 from shepherd_phys.geometry import Segments, across_lines, crossings, distance_in_frame, segment_coordinates
@@ -32,11 +33,32 @@ DOG_DOG: dict[tuple[int, int], str] = {(DOG, DOG): "dog_dog"}
 _WALL_CATEGORY, _ANIMAL_CATEGORY = 0b01, 0b10
 _SET_BODIES = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
 _GET_BODIES = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+_GET_ARBITERS = ffi.addressof(lib, "pmSpaceArbiterIteratorFuncBatched")
 
 
 SIDE_MARGIN = 1e-9
 """Slack of the per-substep pre-check (``World._keep_sides``) against rounding: a body closer than a
 barrier's half-thickness plus this to its line gets the exact check."""
+
+
+APART_ROUNDS = 2000
+"""At most this many rounds of ``_Cores.separate`` per substep. The most measured is 401, in 1000 sheep
+pushed onto a fence with 2 solver iterations; 21 at the default 10 (NOTES.md, session 10)."""
+SETTLE_ROUNDS = 100
+"""At most this many alternations of the barrier check and ``_keep_apart`` per substep; the barrier
+check comes last, so no body ends across a barrier."""
+APART_MARGIN = 0.01
+"""``_Cores.separate`` moves a deep pair's centres to the smaller radius times 1 + this apart, so that
+rounding cannot leave them just inside it."""
+
+
+def batched_data(buffer: batch.Buffer, fields: batch.BodyFields | batch.ArbiterFields) -> Any:
+    """The C struct through which pymunk's batch iterators read ``fields`` into ``buffer``."""
+    data = ffi.new("pmBatchedData *")
+    data.fields = fields.value
+    data.floatArray = buffer._float_arr
+    data.intArray = buffer._int_arr
+    return data
 
 
 def outside_paddock(positions: np.ndarray, size: float) -> np.ndarray:
@@ -119,6 +141,93 @@ class _Barriers:
         return crossings(before, after, self.segments), inside
 
 
+class _Cores:
+    """What ``World._keep_apart`` needs: each body's radius and inverse mass, and a reusable buffer
+    for pymunk's contact distances.
+
+    A pair of bodies overlaps deeply when their centres are closer than the smaller radius. pymunk
+    looks for contacts only after moving the bodies, so two bodies closing fast meet that deep, and
+    its iterative solver lets a squeezed crowd press bodies that deep (NOTES.md, sessions 7 and 10).
+    A contact's distance in pymunk is |c_i - c_j| - r_i - r_j, so a deep
+    pair's is below -max(r_i, r_j) <= -min over all radii: pymunk's contacts, read in one batch call,
+    rule out a deep pair in almost every substep, and only then is every pair looked at.
+    """
+
+    def __init__(self, radii: np.ndarray, masses: np.ndarray, walls_id: int) -> None:
+        self.radii = radii
+        self.inverse_mass = 1.0 / masses
+        self.reach = float(radii.max())
+        self.suspect = -float(radii.min())
+        self._walls = walls_id
+        self._buffer = batch.Buffer()  # kept alive: pymunk grows its arrays in the first read, then reuses them
+        fields = batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | batch.ArbiterFields.DISTANCE_1
+        self._data = batched_data(self._buffer, fields)
+        self._distances, self._ids = self._data.floatArray, self._data.intArray
+
+    def maybe_deep(self, cp_space: Any) -> bool:
+        """Whether any of pymunk's contacts between two bodies in ``cp_space`` (its chipmunk space) is
+        deep enough that the pair may overlap deeply; contacts with the walls' static body, whose
+        shapes are not circles, do not count (one C call, as ``World._read_positions`` reads positions).
+        A cached contact no longer touching reads 0."""
+        read, ids = self._distances, self._ids
+        read.num = ids.num = 0
+        lib.cpSpaceEachCachedArbiter(cp_space, _GET_ARBITERS, self._data)
+        if read.num == 0:
+            return False
+        distances = ffi.unpack(read.arr, read.num)
+        if min(distances) >= self.suspect:
+            return False
+        bodies, walls = ffi.unpack(ids.arr, ids.num), self._walls
+        return any(
+            d < self.suspect and walls not in (bodies[2 * k], bodies[2 * k + 1]) for k, d in enumerate(distances)
+        )
+
+    def candidates(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pairs (i, j), i < j, whose centres are within twice the largest radius, in a fixed
+        order: every pair that can overlap deeply before some body has moved half a radius."""
+        pairs = cKDTree(positions).query_pairs(2.0 * self.reach, output_type="ndarray")
+        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else pairs.reshape(0, 2)
+        return pairs[:, 0], pairs[:, 1]
+
+    def separate(self, positions: np.ndarray, held: np.ndarray) -> np.ndarray:
+        """Move bodies apart until no pair overlaps deeply, in place (N + D, 2); return which moved.
+
+        Each round moves every deep pair's centres along the line between them to the smaller
+        radius times 1 + APART_MARGIN apart, shared in inverse proportion to the masses (so the
+        pair's centre of mass stays put); a body in several pairs takes the sum of its moves. A body
+        just put back on its side of a barrier has that barrier's unit normal, pointing to its side,
+        in ``held`` (N + D, 2; zero for the others): it may move along the barrier or away from it,
+        never towards it. Velocities are left to pymunk, as its own position correction leaves them.
+        Rounds look only at ``candidates``, found again once some body has moved half a radius since
+        (a Verlet list); they stop when a round moves nothing (two held bodies pressed head-on).
+        """
+        start = positions.copy()
+        listed, i, j, least = start, np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp), np.empty(0)
+        for k in range(APART_ROUNDS):
+            if k == 0 or np.einsum("ij,ij->i", positions - listed, positions - listed).max() > 0.25 * self.reach**2:
+                listed = positions.copy()
+                i, j = self.candidates(positions)
+                least = np.minimum(self.radii[i], self.radii[j])
+            offset = positions[j] - positions[i]
+            gap = np.hypot(offset[:, 0], offset[:, 1])
+            deep = gap < least
+            if not deep.any():
+                break
+            a, b, offset, gap = i[deep], j[deep], offset[deep], gap[deep]
+            unit = np.where(gap[:, None] > 0.0, offset / np.maximum(gap, 1e-300)[:, None], [1.0, 0.0])
+            short = least[deep] * (1.0 + APART_MARGIN) - gap
+            inverse_a, inverse_b = self.inverse_mass[a], self.inverse_mass[b]
+            move = np.zeros_like(positions)
+            np.add.at(move, a, -(inverse_a / (inverse_a + inverse_b) * short)[:, None] * unit)
+            np.add.at(move, b, (inverse_b / (inverse_a + inverse_b) * short)[:, None] * unit)
+            towards = np.einsum("ij,ij->i", move, held)
+            move -= np.minimum(towards, 0.0)[:, None] * held
+            if not move.any():
+                break
+            positions += move
+        return (positions != start).any(axis=1)
+
+
 class World:
     """Sheep bodies ``0..N-1`` and the dogs (rows ``N..N+D-1``) in a paddock with static walls.
 
@@ -141,6 +250,11 @@ class World:
     polygon edge, or entered a wall's or fence's thickness, is put back on the side it came from,
     just outside that thickness (``_keep_sides``). ``put_back`` counts the bodies put back.
     Neither is needed in the default episodes of either preset, so they change none.
+
+    The overlap check: pymunk finds a contact only after the substep that made it, and its solver
+    lets a squeezed crowd press bodies into each other. With contacts on, after every substep,
+    every pair of bodies whose centres are closer than the smaller radius is pulled apart
+    (``_keep_apart``); ``pulled_apart`` counts the bodies moved.
     """
 
     def __init__(self, cfg: ShepherdConfig) -> None:
@@ -171,9 +285,9 @@ class World:
         self._cp_space = self.space._space
         self._substeps = range(cfg.physics.substeps)
         self._setter = batch.Buffer()
-        self._set_data = self._batched_data(self._setter, batch.BodyFields.VELOCITY)
+        self._set_data = batched_data(self._setter, batch.BodyFields.VELOCITY)
         self._getter = batch.Buffer()  # pymunk grows this one in the first read, then reuses it
-        self._get_data = self._batched_data(self._getter, batch.BodyFields.POSITION)
+        self._get_data = batched_data(self._getter, batch.BodyFields.POSITION)
         self._get_array = self._get_data.floatArray
         self._vel_fields = batch.BodyFields.VELOCITY
         # Velocity records for every body batch visits (the static body's stay zero).
@@ -182,8 +296,13 @@ class World:
         self._touching = [0] * len(self.contact_kinds)
         self.contact_counts = [0] * len(self.contact_kinds)
         self.put_back = 0
-        self._radii = np.array([cfg.dog.radius if i >= n else cfg.sheep.radius for i in range(self.n_bodies)])
+        self.pulled_apart = 0
+        dog = np.arange(self.n_bodies) >= n
+        self._radii = np.where(dog, cfg.dog.radius, cfg.sheep.radius)
         self._barriers = _Barriers(cfg, self.n_bodies) if cfg.task.obstacles else None
+        self._held = np.zeros((self.n_bodies, 2))  # see _Cores.separate
+        masses = np.where(dog, cfg.dog.mass, cfg.sheep.mass)
+        self._cores = _Cores(self._radii, masses, self.space.static_body.id) if cfg.physics.contacts else None
         for k, (a, b) in enumerate(kinds):
             begin, separate = self._counters(k)
             self.space.on_collision(a, b, begin=begin, separate=separate)
@@ -200,14 +319,6 @@ class World:
             touching[k] -= 1
 
         return begin, separate
-
-    @staticmethod
-    def _batched_data(buffer: batch.Buffer, fields: batch.BodyFields) -> Any:
-        data = ffi.new("pmBatchedData *")
-        data.fields = fields.value
-        data.floatArray = buffer._float_arr
-        data.intArray = buffer._int_arr
-        return data
 
     def _add_walls(self) -> None:
         r, corners = self.cfg.physics.wall_radius, wall_corners(self.cfg)
@@ -299,19 +410,54 @@ class World:
         self.contact_counts[:] = self._touching
         self._set_array.num = 0  # the setter reads its records from the start
         lib.cpSpaceEachBody(space, _SET_BODIES, self._set_data)
-        if self._barriers is None:
+        if self._barriers is None and self._cores is None:
             for _ in self._substeps:
                 step(space, dt)
             self._read_positions()
             return
-        self._barriers.start(self._read_positions())
+        if self._barriers is not None:
+            self._barriers.start(self._read_positions())
         for _ in self._substeps:
             step(space, dt)
-            self._keep_sides()  # leaves the positions after the substep in the bound output
+            self._after_substep()
+        if self._barriers is None:
+            self._read_positions()
 
-    def _keep_sides(self) -> None:
+    def _after_substep(self) -> None:
+        """The checks after every substep: deep body-body overlaps (``_keep_apart``), then, with
+        obstacles, barriers crossed (``_keep_sides``), in turn until neither moves a body (at most
+        SETTLE_ROUNDS times, the barrier check last); a body put back on its side of a barrier is
+        pulled apart from others only along or away from it. With obstacles, leaves the positions
+        after the substep in the bound output."""
+        if self._cores is not None and self._cores.maybe_deep(self._cp_space):
+            self._keep_apart()
+        if self._barriers is None:
+            return
+        if self._keep_sides():
+            for _ in range(SETTLE_ROUNDS):
+                if self._cores is None:
+                    break
+                self._keep_apart()
+                if not self._keep_sides():
+                    break
+            self._held.fill(0.0)
+        np.copyto(self._barriers.before, self._positions_out)
+
+    def _keep_apart(self) -> None:
+        """Pull apart every pair of bodies whose centres are closer than the smaller radius
+        (``_Cores.separate``), a body just put back never towards the barrier it was put back
+        from; the bound positions with them. ``pulled_apart`` counts the bodies moved."""
+        positions = self._read_positions()
+        moved = self._cores.separate(positions, self._held)
+        for i in np.flatnonzero(moved):
+            body = self.bodies[i]
+            body.position = (float(positions[i, 0]), float(positions[i, 1]))
+            self.space.reindex_shapes_for_body(body)
+        self.pulled_apart += int(moved.sum())
+
+    def _keep_sides(self) -> bool:
         """After a substep: put back every body whose centre crossed a wall, fence or polygon edge
-        since the last substep, or lies inside a wall's or fence's thickness.
+        since the last substep, or lies inside a wall's or fence's thickness; return whether any was.
 
         A cheap test of every body against every line (closer than the half-thickness, or on the
         other side) picks the bodies to look at; those inside no thickness and on the side of every
@@ -320,15 +466,18 @@ class World:
         """
         b, now = self._barriers, self._read_positions()
         rows = b.maybe_broken(now)
-        if rows is not None:
-            along, across = segment_coordinates(now[rows], b.segments)
-            inside = distance_in_frame(along, across, b.segments.length) < b.radius
-            if inside.any() or ((across > 0.0) != (b.sign[rows] > 0.0)).any():
-                crossed, inside = b.broken(b.before[rows], now[rows])
-                for i in rows[(crossed | inside).any(axis=1)]:
-                    self._back_onto_own_side(int(i))
-                b.take_sides(now, rows)
-        np.copyto(b.before, now)
+        if rows is None:
+            return False
+        along, across = segment_coordinates(now[rows], b.segments)
+        inside = distance_in_frame(along, across, b.segments.length) < b.radius
+        if not (inside.any() or ((across > 0.0) != (b.sign[rows] > 0.0)).any()):
+            return False
+        crossed, inside = b.broken(b.before[rows], now[rows])
+        back = rows[(crossed | inside).any(axis=1)]
+        for i in back:
+            self._back_onto_own_side(int(i))
+        b.take_sides(now, rows)
+        return len(back) > 0
 
     def _back_onto_own_side(self, i: int) -> None:
         """Move body ``i`` from where the substep took it back onto the side of each barrier it came
@@ -351,6 +500,7 @@ class World:
             # Crossed (or on the line): back to the side it came from; only inside: straight out.
             away = came_from[k] * seg.normal[k] if crossed[k] or gap == 0.0 else offset / gap
             p[0] = nearest + b.reach[k] * away
+            self._held[i] = away
             v -= (v @ away) * away
         else:
             if any(mask.any() for mask in b.broken(start, p)):
@@ -362,17 +512,29 @@ class World:
 
     def put_back_inside(self) -> None:
         """Put every body whose centre left the paddock back inside, at least one radius from each
-        wall (its velocity across a wall it was moved off set to 0), and the bound positions with it."""
+        wall (its velocity across a wall it was moved off set to 0), and the bound positions with it;
+        then pull apart the deep overlaps that may make, never towards the walls; in turn until no
+        body is outside (at most SETTLE_ROUNDS times, the put-back last)."""
         size, pos = self.cfg.task.paddock_size, self._positions_out
-        for i in np.flatnonzero(outside_paddock(pos[:, None], size)):  # each body as a paddock of one
-            body, r = self.bodies[i], self._radii[i]
-            x, y = (float(v) for v in np.clip(pos[i], r, size - r))
-            vx, vy = body.velocity
-            body.velocity = (vx if r <= pos[i, 0] <= size - r else 0.0, vy if r <= pos[i, 1] <= size - r else 0.0)
-            body.position = (x, y)
-            self.space.reindex_shapes_for_body(body)
-            pos[i] = (x, y)
-            self.put_back += 1
+        for settle in range(SETTLE_ROUNDS + 1):
+            outside = outside_paddock(pos[:, None], size)  # each body as a paddock of one
+            if not outside.any():
+                break
+            for i in np.flatnonzero(outside):
+                body, r = self.bodies[i], self._radii[i]
+                x, y = (float(v) for v in np.clip(pos[i], r, size - r))
+                vx, vy = body.velocity
+                body.velocity = (vx if r <= pos[i, 0] <= size - r else 0.0, vy if r <= pos[i, 1] <= size - r else 0.0)
+                body.position = (x, y)
+                self.space.reindex_shapes_for_body(body)
+                inward = np.sign((x, y) - pos[i])
+                self._held[i] = inward / np.hypot(*inward)
+                pos[i] = (x, y)
+                self.put_back += 1
+            if self._cores is None or settle == SETTLE_ROUNDS:
+                break
+            self._keep_apart()
+        self._held.fill(0.0)
 
     def step(self, velocities: np.ndarray) -> dict[str, int]:
         """Advance one env step with desired velocities (N + D, 2), with the wall check; return

@@ -26,20 +26,22 @@ from shepherd_phys.team import MultiShepherd
 
 # Digests of one-dog episodes recorded from the code before several dogs existed (same
 # machine and library versions as the suite): spaces, then every step's observation,
-# reward, end flags, body positions and velocities and info (contacts included).
+# reward, end flags, body positions and velocities and info (contacts included). The seven
+# episodes in which two bodies overlap deeply were recorded again when the world began pulling
+# such pairs apart (session 10); the five without one are still the original digests.
 ONE_DOG_TRACES = {
     "open-10-0": "33880c772d6d892c",
     "open-10-7": "e3b36a400338a9f6",
-    "open-50-0": "687d79d128207104",
-    "open-50-7": "691b1eb402bc5435",
-    "gate-10-0": "2fd8f72548309b0c",
+    "open-50-0": "bc9bc1debf1f94d8",
+    "open-50-7": "9b488d3dd3e9aa0b",
+    "gate-10-0": "11e23a8301883330",
     "gate-10-7": "02ce020760f67bd3",
-    "gate-50-0": "d499d067614a1dc2",
-    "gate-50-7": "dc336ce12244b254",
+    "gate-50-0": "e0a811ec28dba070",
+    "gate-50-7": "3f70d16a3c2b8714",
     "planner-open-10": "98a588119af1350f",
-    "planner-open-100": "1dde327c2fc41f72",
+    "planner-open-100": "cabdf5b7e4ee7657",
     "planner-gate-10": "8c648afa23aa8ce7",
-    "planner-gate-100": "37f682814ae45586",
+    "planner-gate-100": "337d7a3887dfc238",
 }
 ONE_DOG_FRAME = "b8dbf69ddad9d9af"
 """Digest of a one-dog gate frame (N = 20, seed 4, 60 planner steps) drawn before dogs had colours."""

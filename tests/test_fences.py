@@ -1,15 +1,22 @@
-"""No body centre ever crosses a wall, a fence or a polygon's edge, in every accepted config.
+"""No body centre ever crosses a wall, a fence or a polygon's edge, and no two bodies overlap
+deeply, in every accepted config.
 
-pymunk's iterative solver lets a crowd pressed against a thin fence push its front bodies through
-(NOTES.md, session 7); the world's check after every substep puts them back. These tests follow
-each body's path over every substep, not only its position after each step: a move from one
-substep to the next that crosses a barrier's centre line is a failure, whatever happens after.
-The crossing test here is written independently of ``shepherd_phys.geometry``.
+pymunk's iterative solver lets a crowd pressed against a thin fence push its front bodies through,
+and bodies into each other (NOTES.md, sessions 7 and 10); the world's checks after every substep
+put them back and pull them apart. These tests follow each body's path over every substep, not
+only its position after each step: a move from one substep to the next that crosses a barrier's
+centre line is a failure, whatever happens after, and so is a pair of centres closer than the
+smaller radius after any substep. The crossing and overlap tests here are written independently
+of ``shepherd_phys.geometry`` and ``shepherd_phys.world``.
+
+``SHEPHERD_PROPERTY_EXAMPLES=N`` runs the random-config property test on N random examples
+instead of its 40 fixed ones (NOTES.md, session 10: 10,000).
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Iterator
 from unittest import mock
 
@@ -17,6 +24,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from scipy.spatial import cKDTree
 
 from shepherd_phys.config import (
     Polygon,
@@ -62,16 +70,31 @@ def crossing_count(p: np.ndarray, q: np.ndarray, lines: tuple[np.ndarray, np.nda
     return int(np.sum(across & along))
 
 
+def deep_overlaps(positions: np.ndarray, radii: np.ndarray) -> int:
+    """How many pairs of centres (N, 2) are closer than the smaller of their radii (N,)."""
+    pairs = cKDTree(positions).query_pairs(float(radii.max()), output_type="ndarray")
+    if not len(pairs):
+        return 0
+    gaps = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
+    return int(np.sum(gaps < np.minimum(radii[pairs[:, 0]], radii[pairs[:, 1]])))
+
+
+def body_radii(cfg: ShepherdConfig) -> np.ndarray:
+    """Every body's radius, sheep first, then the dogs."""
+    return np.repeat([cfg.sheep.radius, cfg.dog.radius], [cfg.sheep.n_sheep, cfg.dog.n_dogs])
+
+
 @contextlib.contextmanager
 def every_substep(trace: list[np.ndarray]) -> Iterator[None]:
-    """Append every body's position after each substep (after its wall and fence check) to ``trace``."""
-    keep_sides = World._keep_sides
+    """Append every body's position after each substep (after the world's checks) to ``trace``; a
+    world with contacts or obstacles checks after every substep."""
+    after_substep = World._after_substep
 
     def recording(self: World) -> None:
-        keep_sides(self)
+        after_substep(self)
         trace.append(self.positions())
 
-    with mock.patch.object(World, "_keep_sides", recording):
+    with mock.patch.object(World, "_after_substep", recording):
         yield
 
 
@@ -97,9 +120,10 @@ def ram(env: ShepherdEnv, k: int, rng: np.random.Generator) -> np.ndarray:
 
 def run_swept(env: ShepherdEnv, seed: int, steps: int, mode: str) -> int:
     """Play ``steps`` steps; return how many substep moves crossed a barrier, after asserting that
-    every centre stayed in the paddock and out of every obstacle after every substep."""
+    every centre stayed in the paddock and out of every obstacle after every substep, and, with
+    contacts on, that no two bodies overlapped deeply."""
     cfg, rng = env.config, np.random.default_rng(seed)
-    lines, size = centre_lines(cfg), cfg.task.paddock_size
+    lines, size, radii = centre_lines(cfg), cfg.task.paddock_size, body_radii(cfg)
     env.reset(seed=seed)
     crossings = 0
     for k in range(steps):
@@ -107,11 +131,15 @@ def run_swept(env: ShepherdEnv, seed: int, steps: int, mode: str) -> int:
         with every_substep(trace):
             env.step(push(env, k) if mode == "push" else ram(env, k, rng))
         path = np.array(trace)  # (substeps + 1, bodies, 2)
+        assert len(path) == cfg.physics.substeps + 1
         crossings += crossing_count(path[:-1], path[1:], lines)
         after = path[1:].reshape(-1, 2)
         assert np.isfinite(after).all() and (after >= 0.0).all() and (after <= size).all(), "a centre left the paddock"
         for obstacle in cfg.task.obstacles:
             assert obstacle.distance(after).min() >= 0.0, f"a centre entered {obstacle}"
+        if cfg.physics.contacts:
+            deep = [deep_overlaps(p, radii) for p in path[1:]]
+            assert not any(deep), f"step {k}: {deep} pairs of centres closer than the smaller radius, by substep"
     return crossings
 
 
@@ -173,22 +201,49 @@ CONFIGS = st.fixed_dictionaries(
 )
 
 
-@settings(
-    max_examples=40,
-    derandomize=True,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
-)
-@given(
-    overrides=CONFIGS, n_sheep=st.integers(1, 120), mode=st.sampled_from(["push", "ram"]), seed=st.integers(0, 2**31)
-)
-def test_no_accepted_config_lets_a_body_cross_a_barrier(overrides, n_sheep, mode, seed):
+EXAMPLES = int(os.environ.get("SHEPHERD_PROPERTY_EXAMPLES", "0"))
+"""0: the 40 fixed (derandomized) examples CI runs; N > 0: N random ones."""
+CROWD_EXAMPLES = int(os.environ.get("SHEPHERD_CROWD_EXAMPLES", "0"))
+"""The same for crowds of 300-2000 sheep: 0 for CI's 3 fixed examples; N > 0: N random ones."""
+
+
+def swept_config(overrides: dict, n_sheep: int, mode: str, seed: int, steps: int) -> None:
+    """Sweep ``steps`` steps of a config drawn from ``CONFIGS`` (or refused in one line)."""
     try:
         cfg = make_config(n_sheep=n_sheep, **overrides)
     except ValueError as exc:
         assert "\n" not in str(exc)
         assume(False)
-    assert run_swept(ShepherdEnv(cfg), seed, 60, mode) == 0
+    assert run_swept(ShepherdEnv(cfg), seed, steps, mode) == 0
+
+
+def property_settings(examples: int, fixed: int) -> settings:
+    return settings(
+        max_examples=examples or fixed,
+        derandomize=not examples,
+        database=None,
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+    )
+
+
+@property_settings(EXAMPLES, 40)
+@given(
+    overrides=CONFIGS, n_sheep=st.integers(1, 120), mode=st.sampled_from(["push", "ram"]), seed=st.integers(0, 2**31)
+)
+def test_no_accepted_config_lets_a_body_cross_a_barrier_or_sink_into_another(overrides, n_sheep, mode, seed):
+    swept_config(overrides, n_sheep, mode, seed, 60)
+
+
+@property_settings(CROWD_EXAMPLES, 3)
+@given(
+    overrides=CONFIGS,
+    n_sheep=st.integers(300, 2000),
+    mode=st.sampled_from(["push", "ram"]),
+    seed=st.integers(0, 2**31),
+)
+def test_no_accepted_crowd_lets_a_body_cross_a_barrier_or_sink_into_another(overrides, n_sheep, mode, seed):
+    swept_config(overrides, n_sheep, mode, seed, 40)
 
 
 # -- the check itself ---------------------------------------------------------------------------------
@@ -229,8 +284,8 @@ def test_a_body_shot_into_a_polygon_or_a_corner_is_put_back_outside():
     assert (path > 0.0).all()
 
 
-def test_the_check_changes_no_default_gate_episode():
-    """The gate preset's default episodes are bit for bit those of a world without the check."""
+def test_the_checks_change_no_default_gate_episode():
+    """The gate preset's default episodes are bit for bit those of a world without the checks."""
     cfg = make_config("gate")
     for seed in range(3):
         runs = []
@@ -239,7 +294,7 @@ def test_the_check_changes_no_default_gate_episode():
             obs, _ = env.reset(seed=seed)
             policy.reset(seed)
             patch = (
-                contextlib.nullcontext() if check else mock.patch.object(World, "_keep_sides", World._read_positions)
+                contextlib.nullcontext() if check else mock.patch.object(World, "_after_substep", World._read_positions)
             )
             trajectory = []
             with patch:
@@ -247,7 +302,7 @@ def test_the_check_changes_no_default_gate_episode():
                     obs, *_ = env.step(policy.act(obs, env))
                     trajectory.append(env.world.positions())
             runs.append(np.array(trajectory))
-            assert env.world.put_back == 0
+            assert env.world.put_back == env.world.pulled_apart == 0
         assert np.array_equal(runs[0], runs[1])
 
 
@@ -266,13 +321,13 @@ def test_a_light_body_bounced_between_heavy_ones_stays_within_the_chain_bound():
     world, speed = World(cfg), cfg.dog.speed
     world.place(np.array([(70.0, 75.0), (80.0, 75.0), (75.0, 75.0)]))
     speeds: list[np.ndarray] = []
-    keep_sides = World._keep_sides
+    after_substep = World._after_substep
 
     def recording(self: World) -> None:
-        keep_sides(self)
+        after_substep(self)
         speeds.append(np.linalg.norm(self.velocities(), axis=1))
 
-    with mock.patch.object(World, "_keep_sides", recording):
+    with mock.patch.object(World, "_after_substep", recording):
         for _ in range(6):
             world.step(np.array([(speed, 0.0), (-speed, 0.0), (-speed, 0.0)]))
     top = np.array(speeds).max(axis=0)

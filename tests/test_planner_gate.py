@@ -21,7 +21,10 @@ from shepherd_phys.team import MultiShepherd
 # the old planner, which the gate benchmark reports beside the new one.
 TRACES = {
     "open-10": (("open", {}, PlannerShepherd, 0, 3), "e7e2d3e61334804b"),
-    "open-50": (("open", {"n_sheep": 50}, PlannerShepherd, 0, 1), "44c1afc7db01523e"),
+    "open-50": (
+        ("open", {"n_sheep": 50}, PlannerShepherd, 0, 1),
+        "5955c5a4226fefb5",
+    ),  # session 10: a deep pair pulled apart
     "open-10-2-dogs": (("open", {"n_dogs": 2}, MultiShepherd, 0, 1), "d0ee443ec63c30c9"),
     "gate-old": (("gate", {"max_steps": 300}, PlannerShepherd, 0, 2), "b73f23a8096039e4"),
 }
