@@ -17,9 +17,16 @@ the final centre's validation steps and the fewest any evaluated centre reached 
 on validation itself: an upper bound on what selection could find, not a result), and the
 demonstrator's.
 
+``--objective learned`` asks the next question: does the hybrid's learned reward pay for speed?
+The search then maximises w . mu instead, the RL step's own objective in its first iteration: the RBF
+features of ``ALIRLConfig().with_seed(s)`` fitted on the demonstrations, w = mu_E - mu(random) (the
+projection method's theta^(1), scaled to unit norm), mu estimated on the same common Monte-Carlo
+episodes with the absorbing goal's tail (``--goal-feature``: the goal as its own feature, as the pure
+variant has it). Episode length is then only measured, never optimised.
+
     OMP_NUM_THREADS=1 python benchmarks/bench_es_from_bc.py [--seeds 0 1 2 3 4] [--iterations 100] \
         [--sigma 0.02] [--lr 0.005] [--pairs 8] [--episodes 16] [--demonstrator planner|strombom] \
-        [--out renders/es_from_bc.json]
+        [--objective steps|learned] [--goal-feature] [--out renders/es_from_bc.json]
 """
 
 from __future__ import annotations
@@ -37,11 +44,16 @@ from rliable.metrics import aggregate_iqm
 from agents.bc import BCConfig
 from agents.data.demonstrations import record_demonstrations
 from agents.evaluation.metrics import DEFAULT_TEST_SEED, evaluate
+from agents.irl.al_irl import ALIRLConfig, fit_feature_map, monte_carlo_mu
+from agents.irl.feature_expectations import feature_expectations
+from agents.irl.features import RBFFeatureMap
+from agents.irl.projection import projection_init
 from agents.registry import algorithm
 from agents.rl.networks import Actor, ActorPolicy
 from shepherd_phys.builtin import builtin_policy
 from shepherd_phys.config import make_config
 from shepherd_phys.fileio import write_json_atomic
+from shepherd_phys.policies import RandomPolicy
 from shepherd_phys.vector import ShepherdVectorEnv
 
 MC_SEED = 20_000
@@ -96,23 +108,68 @@ class Population:
         return actor
 
 
-def episode_steps(pop: Population, thetas: np.ndarray, seeds: list[int], env_config: Any) -> np.ndarray:
-    """Steps (P, E) each actor takes on each seed (``FAILED_STEPS`` where it does not arrive)."""
+class LearnedObjective:
+    """w . mu of each actor's episodes (Eq. 22 with the absorbing goal), the hybrid's first RL objective."""
+
+    def __init__(self, fmap: RBFFeatureMap, w: np.ndarray, cfg: ALIRLConfig) -> None:
+        self.fmap, self.w, self.gamma, self.goal_feature = fmap, w, cfg.gamma, cfg.goal_feature
+
+    def start(self, obs: np.ndarray) -> np.ndarray:
+        """The discounted feature sums (P*E, K [+1]) after s_0."""
+        phi = self.fmap(obs)
+        return np.concatenate([phi, np.zeros((len(obs), 1))], axis=1) if self.goal_feature else phi
+
+    def add(self, sums: np.ndarray, rows: np.ndarray, obs: np.ndarray, t: int, goal: np.ndarray) -> None:
+        """Add gamma^t phi(s_t) for ``rows``, and the absorbing tail gamma^(t+1) / (1 - gamma) where ``goal``."""
+        phi = self.fmap(obs[rows])
+        k = phi.shape[1]
+        sums[rows, :k] += self.gamma**t * phi
+        tail = self.gamma ** (t + 1) / (1.0 - self.gamma)
+        if self.goal_feature:
+            sums[rows[goal], k] += tail
+        else:
+            sums[rows[goal], :k] += tail * phi[goal]
+
+    def value(self, sums: np.ndarray) -> np.ndarray:
+        """w . (discounted feature sum) per episode."""
+        return sums @ self.w
+
+
+def play(
+    pop: Population, thetas: np.ndarray, seeds: list[int], env_config: Any, objective: LearnedObjective | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Steps (P, E) each actor takes on each seed (``FAILED_STEPS`` where it does not arrive) and, with
+    an ``objective``, each episode's w . (discounted feature sum), (P, E)."""
     p, e = len(thetas), len(seeds)
     layers = pop.layers(thetas)
     env = ShepherdVectorEnv(p * e, config=env_config)
     obs, _ = env.reset(seed=seeds * p)
+    sums = None if objective is None else objective.start(obs)
     done, steps = np.zeros(p * e, bool), np.full(p * e, FAILED_STEPS)
     t = 0
     while not done.all():
         obs, _, terminated, truncated, _ = env.step(pop.act(layers, obs.reshape(p, e, -1)).reshape(p * e, -1))
         t += 1
+        if objective is not None:
+            rows = np.flatnonzero(~done)
+            objective.add(sums, rows, obs, t, terminated[rows])
         ended = (terminated | truncated) & ~done
         steps[ended & terminated] = t
         if ended.any():
             done |= ended
             env.pause(done.copy())
-    return steps.reshape(p, e)
+    values = None if objective is None else objective.value(sums).reshape(p, e)
+    return steps.reshape(p, e), values
+
+
+def learned_objective(seed: int, demos: Any, env_config: Any, goal_feature: bool) -> LearnedObjective:
+    """The hybrid's first RL objective for training seed ``seed``: features, mu_E, w = mu_E - mu(random)."""
+    cfg = ALIRLConfig(goal_feature=goal_feature).with_seed(seed)
+    fmap = fit_feature_map(demos, cfg)
+    mu_expert = feature_expectations(fmap, demos.episodes(), cfg.gamma, cfg.absorbing_goal, cfg.goal_feature)
+    mu0, _ = monte_carlo_mu(env_config, RandomPolicy(), fmap, cfg)
+    _, theta, _ = projection_init(mu_expert, mu0)
+    return LearnedObjective(fmap, theta / np.linalg.norm(theta), cfg)
 
 
 def search(seed: int, demos: Any, env_config: Any, args: argparse.Namespace) -> dict[str, Any]:
@@ -125,6 +182,7 @@ def search(seed: int, demos: Any, env_config: Any, args: argparse.Namespace) -> 
         policy = ActorPolicy(pop.actor(theta), "es")
         return float(evaluate(policy, env_config, args.eval_episodes, args.eval_seed, progress=False).steps.mean())
 
+    objective = learned_objective(seed, demos, env_config, args.goal_feature) if args.objective == "learned" else None
     rng = np.random.default_rng(seed)
     theta = pop.flatten(start)
     m, v = np.zeros_like(theta), np.zeros_like(theta)
@@ -133,9 +191,10 @@ def search(seed: int, demos: Any, env_config: Any, args: argparse.Namespace) -> 
     for it in range(1, args.iterations + 1):
         eps = rng.standard_normal((args.pairs, theta.size))
         thetas = np.concatenate([theta[None], theta + args.sigma * eps, theta - args.sigma * eps])
-        mean_steps = episode_steps(pop, thetas, list(range(mc, mc + args.episodes)), env_config).mean(axis=1)
+        steps, values = play(pop, thetas, list(range(mc, mc + args.episodes)), env_config, objective)
+        mean_steps = steps.mean(axis=1)
         mc += args.episodes
-        fitness = -mean_steps[1:]
+        fitness = -mean_steps[1:] if values is None else values.mean(axis=1)[1:]
         ranks = np.empty(len(fitness))
         ranks[np.argsort(fitness)] = np.arange(len(fitness))
         ranks = ranks / (len(fitness) - 1) - 0.5
@@ -144,9 +203,10 @@ def search(seed: int, demos: Any, env_config: Any, args: argparse.Namespace) -> 
         v = 0.999 * v + 0.001 * grad**2
         theta = theta + args.lr * (m / (1 - 0.9**it)) / (np.sqrt(v / (1 - 0.999**it)) + 1e-8)
         if it % args.eval_every == 0 or it == args.iterations:
-            trace.append(
-                {"iteration": it, "centre_mc_steps": float(mean_steps[0]), "validation_steps": validate(theta)}
-            )
+            row = {"iteration": it, "centre_mc_steps": float(mean_steps[0]), "validation_steps": validate(theta)}
+            if values is not None:
+                row["centre_w_mu"] = float(values[0].mean())
+            trace.append(row)
             print(f"  seed {seed} iteration {it}: {trace[-1]} ({time.perf_counter() - t0:.0f} s)", flush=True)
     return {"seed": seed, "trace": trace, "seconds": time.perf_counter() - t0}
 
@@ -163,6 +223,13 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--eval-seed", type=int, default=3000)
     parser.add_argument("--demonstrator", default="planner", help="built-in policy BC imitates (default planner)")
+    parser.add_argument(
+        "--objective",
+        choices=("steps", "learned"),
+        default="steps",
+        help="maximise minus the episode length (default) or the hybrid's first learned reward w . mu",
+    )
+    parser.add_argument("--goal-feature", action="store_true", help="with --objective learned: the goal's own feature")
     parser.add_argument("--out", type=Path, default=None, help="JSON results file (under renders/)")
     args = parser.parse_args()
     if args.eval_seed + args.eval_episodes > DEFAULT_TEST_SEED:
@@ -172,6 +239,8 @@ def main() -> None:
             parser.error(f"--{name.replace('_', '-')} must be at least 1")
     if not (args.sigma > 0 and args.lr > 0):
         parser.error("--sigma and --lr must be positive")
+    if args.goal_feature and args.objective != "learned":
+        parser.error("--goal-feature needs --objective learned")
     torch.set_num_threads(1)
     env_config = make_config()
     expert = builtin_policy(args.demonstrator, env_config)
