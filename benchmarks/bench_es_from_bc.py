@@ -45,7 +45,7 @@ from agents.bc import BCConfig
 from agents.data.demonstrations import record_demonstrations
 from agents.evaluation.metrics import DEFAULT_TEST_SEED, evaluate
 from agents.irl.al_irl import ALIRLConfig, fit_feature_map, monte_carlo_mu
-from agents.irl.feature_expectations import feature_expectations
+from agents.irl.feature_expectations import discounted_feature_sum, feature_expectations
 from agents.irl.features import RBFFeatureMap
 from agents.irl.projection import projection_init
 from agents.registry import algorithm
@@ -109,56 +109,51 @@ class Population:
 
 
 class LearnedObjective:
-    """w . mu of each actor's episodes (Eq. 22 with the absorbing goal), the hybrid's first RL objective."""
+    """w . mu of each episode (Eq. 22 with the absorbing goal): the hybrid's first RL objective."""
 
     def __init__(self, fmap: RBFFeatureMap, w: np.ndarray, cfg: ALIRLConfig) -> None:
-        self.fmap, self.w, self.gamma, self.goal_feature = fmap, w, cfg.gamma, cfg.goal_feature
+        self.fmap, self.w, self.cfg = fmap, w, cfg
 
-    def start(self, obs: np.ndarray) -> np.ndarray:
-        """The discounted feature sums (P*E, K [+1]) after s_0."""
-        phi = self.fmap(obs)
-        return np.concatenate([phi, np.zeros((len(obs), 1))], axis=1) if self.goal_feature else phi
-
-    def add(self, sums: np.ndarray, rows: np.ndarray, obs: np.ndarray, t: int, goal: np.ndarray) -> None:
-        """Add gamma^t phi(s_t) for ``rows``, and the absorbing tail gamma^(t+1) / (1 - gamma) where ``goal``."""
-        phi = self.fmap(obs[rows])
-        k = phi.shape[1]
-        sums[rows, :k] += self.gamma**t * phi
-        tail = self.gamma ** (t + 1) / (1.0 - self.gamma)
-        if self.goal_feature:
-            sums[rows[goal], k] += tail
-        else:
-            sums[rows[goal], :k] += tail * phi[goal]
-
-    def value(self, sums: np.ndarray) -> np.ndarray:
-        """w . (discounted feature sum) per episode."""
-        return sums @ self.w
+    def __call__(self, observations: np.ndarray, lengths: np.ndarray, terminated: np.ndarray) -> np.ndarray:
+        """Per episode i of ``observations`` (episodes, steps + 1, obs), whose first ``lengths[i] + 1``
+        rows are its s_0 .. s_T: w . (its discounted feature sum, ``discounted_feature_sum``)."""
+        cfg = self.cfg
+        return np.array(
+            [
+                self.w
+                @ discounted_feature_sum(
+                    self.fmap, obs[: n + 1], cfg.gamma, bool(done), cfg.absorbing_goal, cfg.goal_feature
+                )
+                for obs, n, done in zip(observations, lengths, terminated)
+            ]
+        )
 
 
 def play(
     pop: Population, thetas: np.ndarray, seeds: list[int], env_config: Any, objective: LearnedObjective | None = None
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Steps (P, E) each actor takes on each seed (``FAILED_STEPS`` where it does not arrive) and, with
-    an ``objective``, each episode's w . (discounted feature sum), (P, E)."""
+    an ``objective``, its value for each episode, (P, E)."""
     p, e = len(thetas), len(seeds)
     layers = pop.layers(thetas)
     env = ShepherdVectorEnv(p * e, config=env_config)
     obs, _ = env.reset(seed=seeds * p)
-    sums = None if objective is None else objective.start(obs)
+    history = [obs]
     done, steps = np.zeros(p * e, bool), np.full(p * e, FAILED_STEPS)
+    lengths, arrived = np.zeros(p * e, dtype=np.intp), np.zeros(p * e, bool)
     t = 0
     while not done.all():
         obs, _, terminated, truncated, _ = env.step(pop.act(layers, obs.reshape(p, e, -1)).reshape(p * e, -1))
         t += 1
         if objective is not None:
-            rows = np.flatnonzero(~done)
-            objective.add(sums, rows, obs, t, terminated[rows])
+            history.append(obs)
         ended = (terminated | truncated) & ~done
         steps[ended & terminated] = t
+        lengths[ended], arrived[ended] = t, terminated[ended]
         if ended.any():
             done |= ended
             env.pause(done.copy())
-    values = None if objective is None else objective.value(sums).reshape(p, e)
+    values = None if objective is None else objective(np.stack(history, axis=1), lengths, arrived).reshape(p, e)
     return steps.reshape(p, e), values
 
 
