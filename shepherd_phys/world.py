@@ -434,12 +434,11 @@ class World:
         if self._barriers is None:
             return
         if self._keep_sides():
-            for _ in range(SETTLE_ROUNDS):
-                if self._cores is None:
-                    break
-                self._keep_apart()
-                if not self._keep_sides():
-                    break
+            if self._cores is not None:
+                for _ in range(SETTLE_ROUNDS):
+                    self._keep_apart()
+                    if not self._keep_sides():
+                        break
             self._held.fill(0.0)
         np.copyto(self._barriers.before, self._positions_out)
 
