@@ -243,12 +243,25 @@ def al_irl_summary(al: Any, cfg: ALIRLConfig) -> dict[str, Any]:
     iterations = len(al.t) - 1
     init = "actor from BC (the paper's DNN)" if cfg.bc_init else "random actor"
     chosen = al.stats[al.chosen]
-    extras = ""
-    if cfg.snapshot_every:
-        guard = " among those as successful as the starting actor" if cfg.success_guard else ""
-        extras += f", the snapshot (every {cfg.snapshot_every} steps) with the largest w·μ{guard}"
-    if cfg.goal_feature:
-        extras += ", the goal as its own feature"
+    guard = " among those as successful as the starting actor" if cfg.success_guard else ""
+    goal = ", the goal as its own feature" if cfg.goal_feature else ""
+    if cfg.rl_step == "es":
+        es = cfg.es
+        step = (
+            f"{es.iterations} ES iterations ({2 * es.pairs + 1} actors on {es.episodes} shared episodes, "
+            f"σ = {es.sigma:g}, {init}, each from the policy chosen so far; the centre, every "
+            f"{es.snapshot_every} iterations, with the largest w·μ{guard}{goal})"
+        )
+    else:
+        snapshots = (
+            f", the snapshot (every {cfg.snapshot_every} steps) with the largest w·μ{guard}"
+            if cfg.snapshot_every
+            else ""
+        )
+        step = (
+            f"{cfg.ddpg_steps} DDPG steps ({init}, "
+            f"{'warm start across iterations' if cfg.warm_start else 'fresh DDPG each iteration'}{snapshots}{goal})"
+        )
     closest = min(range(1, len(al.distances)), key=al.distances.__getitem__)
     if cfg.selection_margin == 0 or al.chosen == closest:
         choice = f"its μ is the closest to μ_E: distance {al.distances[al.chosen]:.3f}"
@@ -266,13 +279,12 @@ def al_irl_summary(al: Any, cfg: ALIRLConfig) -> dict[str, Any]:
         "distances": list(al.distances),
         "history": al.stats,
         "mc_seeds": [cfg.mc_seed, mc_last],
-        "ddpg_seed": cfg.ddpg.seed,
+        "rl_seed": cfg.es.seed if cfg.rl_step == "es" else cfg.ddpg.seed,
         "seconds": al.wall_time,
         "stop_reason": al.stop_reason,
         "text": (
-            f"K = {cfg.k} RBF features, ε = {cfg.epsilon:g}; {iterations} iterations of {cfg.ddpg_steps} DDPG "
-            f"steps ({init}, {'warm start across iterations' if cfg.warm_start else 'fresh DDPG each iteration'}"
-            f"{extras}), μ(π) from {cfg.mc_episodes} Monte-Carlo episodes (seeds {cfg.mc_seed}..{mc_last}); "
+            f"K = {cfg.k} RBF features, ε = {cfg.epsilon:g}; {iterations} iterations of {step}, "
+            f"μ(π) from {cfg.mc_episodes} Monte-Carlo episodes (seeds {cfg.mc_seed}..{mc_last}); "
             f"stopped: {al.stop_reason}; returned iteration {al.chosen} ({choice}; Monte-Carlo success "
             f"{chosen['success_rate']:.0%}, {chosen['mean_steps']:.1f} steps)"
         ),

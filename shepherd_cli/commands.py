@@ -365,7 +365,7 @@ def train_ddpg(args: argparse.Namespace) -> int:
 
 
 def train_al_irl(args: argparse.Namespace) -> int:
-    """``shepherd-phys train al-irl --demos SOURCE --out DIR [--seed S] [--resume] [--pure] [--bc DIR]
+    """``shepherd-phys train al-irl --demos SOURCE --out DIR [--seed S] [--resume] [--pure | --es] [--bc DIR]
     [--iterations N] [--ddpg-steps N] [--mc-episodes N] [--pre-activation-weight LAMBDA] [--background-radius R]
     [--no-background-feature] [--log PATH.json] [--log-dir DIR] [--set FIELD=VALUE ...]``."""
     import dataclasses
@@ -378,7 +378,10 @@ def train_al_irl(args: argparse.Namespace) -> int:
     out = Path(args.out)
     refuse_existing(out, getattr(args, "resume", False))
     config = al_irl.config()
-    base = config.pure() if getattr(args, "pure", False) else config()
+    if getattr(args, "pure", False):
+        base = config.pure()
+    else:
+        base = config.evolution() if getattr(args, "es", False) else config()
     overrides: dict[str, Any] = {}
     if getattr(args, "pre_activation_weight", None) is not None:
         overrides["ddpg"] = dataclasses.replace(base.ddpg, pre_activation_weight=args.pre_activation_weight)

@@ -188,7 +188,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="checkpoint directory")
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
-    p.add_argument("--pure", action="store_true", help="the paper's pure variant: no BC init, no warm start")
+    variant = p.add_mutually_exclusive_group()
+    variant.add_argument("--pure", action="store_true", help="the paper's pure variant: no BC init, no warm start")
+    variant.add_argument(
+        "--es",
+        action="store_true",
+        help="evolution strategies as the RL step, with the goal feature (ALIRLConfig.evolution; not the paper's)",
+    )
     p.add_argument("--bc", default=None, metavar="DIR", help="start from this BC checkpoint instead of training one")
     p.add_argument("--iterations", type=count, default=None, help="maximum IRL iterations (default: ALIRLConfig's)")
     p.add_argument("--ddpg-steps", type=count, default=None, help="DDPG steps per iteration (default: ALIRLConfig's)")
@@ -251,7 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ROW",
         help="run only these rows of Table III (demonstrator strombom bc bc-library ddpg ddpg-paper al-irl "
-        "al-irl-pure, and dagger, only when asked; the demonstrator always runs; default: all but dagger)",
+        "al-irl-pure, and dagger and al-irl-es, only when asked; the demonstrator always runs; default: all but "
+        "those two)",
     )
     p.add_argument("--preset", default=None, help="world preset of the demonstrations: open | gate (default open)")
     p.add_argument("--workers", type=count, default=None, help="Ray workers, tasks at once (default: one per core)")

@@ -132,6 +132,7 @@ def test_resume_reads_a_checkpoint_saved_before_newer_config_fields(tiny_run) ->
     header = json.loads((old / "checkpoint.json").read_text())
     del header["config"]["success_guard"], header["config"]["ddpg"]["pre_activation_weight"]  # added later
     del header["config"]["background_radius"], header["config"]["background_feature"]
+    del header["config"]["rl_step"], header["config"]["es"]
     (old / "checkpoint.json").write_text(json.dumps(header))
     again = train_al_irl(demos, cfg, old, progress=False)
     assert again.t == pytest.approx(result.t)
@@ -254,7 +255,7 @@ def test_selection_margin_picks_the_most_successful_then_fastest_policy_near_the
     assert state(10.0, every).chosen == 1 and state(2.0, every).best_actor == {"i": 1}
 
 
-def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, monkeypatch) -> None:
+def test_cli_passes_the_pure_and_es_variants_and_their_settings(tiny_run, tmp_path, monkeypatch, capsys) -> None:
     import agents.irl.al_irl as al_irl
     import agents.registry as registry
     from shepherd_cli.main import main
@@ -276,10 +277,12 @@ def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, m
     assert cfg.ddpg.pre_activation_weight == 0.25 and cfg.ddpg.seed == pure.ddpg.seed + 2
     assert cfg.max_iterations == 6 and cfg.seed == 2 and cfg.background_radius == 1.5 and not cfg.background_feature
     assert cfg.mc_seed == pure.mc_seed + 2_000  # --seed moves the Monte-Carlo seeds too
+    assert cfg.es.seed == pure.es.seed + 20_000  # and the ES episodes
     same = dataclasses.replace(
         cfg,
         seed=0,
         mc_seed=pure.mc_seed,
+        es=pure.es,
         max_iterations=pure.max_iterations,
         ddpg=pure.ddpg,
         bc=pure.bc,
@@ -289,6 +292,11 @@ def test_cli_passes_the_pure_variant_and_its_ddpg_settings(tiny_run, tmp_path, m
     assert same == pure
     assert main([*argv[:-1], "--out", str(tmp_path / "ck2")]) == 0  # without the flag: the default, off
     assert seen["cfg"].ddpg.pre_activation_weight == 0.0 and not seen["cfg"].goal_feature
+    assert main([*argv[:-1], "--out", str(tmp_path / "ck3"), "--es", "--seed", "1"]) == 0  # ES as the RL step
+    assert seen["cfg"] == ALIRLConfig.evolution().with_seed(1)
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--es"])
+    assert exc.value.code == 2 and "not allowed with" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -350,13 +358,16 @@ def test_progress_goes_to_the_logger_and_nothing_is_printed(tiny_run, tmp_path, 
     assert {step for _, _, step in resumed.scalars} == {2} and resumed.lines[0].startswith("al-irl iteration 2:")
 
 
-@pytest.mark.parametrize("base", [ALIRLConfig(), ALIRLConfig.pure()], ids=["hybrid", "pure"])
+@pytest.mark.parametrize(
+    "base", [ALIRLConfig(), ALIRLConfig.pure(), ALIRLConfig.evolution()], ids=["hybrid", "pure", "es"]
+)
 def test_with_seed_moves_every_seed_and_zero_changes_nothing(base: ALIRLConfig) -> None:
     assert base.with_seed(0) == base
     moved = base.with_seed(3)
     assert moved.seed == base.seed + 3 and moved.mc_seed == base.mc_seed + 3_000
     assert moved.bc.seed == base.bc.seed + 3 and moved.ddpg.seed == base.ddpg.seed + 3
-    back = dataclasses.replace(moved, seed=base.seed, mc_seed=base.mc_seed, bc=base.bc, ddpg=base.ddpg)
+    assert moved.es.seed == base.es.seed + 30_000
+    back = dataclasses.replace(moved, seed=base.seed, mc_seed=base.mc_seed, bc=base.bc, ddpg=base.ddpg, es=base.es)
     assert back == base  # nothing but the seeds moves
     assert dataclasses.replace(moved.ddpg, seed=base.ddpg.seed) == base.ddpg
     assert dataclasses.replace(moved.bc, seed=base.bc.seed) == base.bc

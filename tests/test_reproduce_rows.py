@@ -103,3 +103,27 @@ def test_a_quick_gate_run_with_dagger_reports_its_success_target(tmp_path, capsy
     assert run["training"]["chosen"] in (0, 1) and len(run["training"]["rounds"]) == 2  # QUICK: one round
     claims = [claim for claim, _, _ in bar_checks(results)]
     assert f"DAgger: IQM success ≥ {100 * GATE_TARGETS['learned_success']:.0f} %" in claims
+
+
+def test_the_es_hybrid_is_opt_in_and_judged_on_its_own_row() -> None:
+    assert "al-irl-es" in OPT_IN and "al-irl-es" not in ReproduceConfig().rows
+    assert task_seeds("al-irl-es", ReproduceConfig(rows=("al-irl-es",), seeds=3)) == [0, 1, 2]
+    results = _fake_results()
+    hybrid = next(row for row in results["rows"] if row["key"] == "al-irl")
+    slow = [{**run, "test": {**run["test"], "mean_steps": run["test"]["mean_steps"] + 30.0}} for run in hybrid["runs"]]
+    es_row = {
+        **hybrid,
+        "key": "al-irl-es",
+        "label": ROW["al-irl-es"].label,
+        "runs": slow,
+        "stats": seed_stats.row_statistics([run["test"] for run in slow]),
+    }
+    results["rows"].append(es_row)
+    checks = {claim: met for claim, met, _ in bar_checks(results)}
+    assert checks["hybrid AL-IRL: the returned policy is faster than that seed's BC start in ≥ 80 % of seeds"]
+    assert not checks[
+        "hybrid AL-IRL, ES step: the returned policy is faster than that seed's BC start in ≥ 80 % of seeds"
+    ]
+    assert any(claim.startswith("Fig. 3 (hybrid, ES)") for claim in checks)
+    gate = {claim: met for claim, met, _ in bar_checks(_gate(results, 1.0, 1.0, 200.0))}
+    assert "hybrid AL-IRL, ES step: IQM success ≥ 95 %" in gate

@@ -160,6 +160,10 @@ def _success_check(name: str, row: dict[str, Any], bound: float) -> tuple[str, b
     )
 
 
+HYBRID_ROWS = (("al-irl", "hybrid AL-IRL", "hybrid"), ("al-irl-es", "hybrid AL-IRL, ES step", "hybrid, ES"))
+"""The hybrid rows the targets judge: key, name in the claims, name in Fig. 3's claims."""
+
+
 def gate_checks(rows: dict[str, dict[str, Any]]) -> list[tuple[str, bool, str]]:
     """The targets behind the ``gate`` fence (``GATE_TARGETS``)."""
     tg = GATE_TARGETS
@@ -175,17 +179,49 @@ def gate_checks(rows: dict[str, dict[str, Any]]) -> list[tuple[str, bool, str]]:
         checks.append(_success_check("DDPG (env reward)", rows["ddpg"], tg["ddpg_success"]))
     if "dagger" in rows:  # not one of the issue's rows: a learned shepherd behind the fence all the same
         checks.append(_success_check("DAgger", rows["dagger"], tg["learned_success"]))
-    if "al-irl" in rows:
-        row, demo_steps = rows["al-irl"], test["mean_steps"]
-        checks.append(_success_check("hybrid AL-IRL", row, tg["hybrid_success"]))
+    for key, name, _ in HYBRID_ROWS:
+        if key in rows:
+            row, demo_steps = rows[key], test["mean_steps"]
+            checks.append(_success_check(name, row, tg["hybrid_success"]))
+            checks.append(
+                (
+                    f"{name}: IQM steps ≤ the demonstrator's ({demo_steps:.1f})",
+                    row["stats"]["mean_steps"]["iqm"][0] <= demo_steps,
+                    _iqm(row),
+                )
+            )
+    return checks
+
+
+def _hybrid_checks(
+    key: str, name: str, short: str, rows: dict[str, dict[str, Any]], improvement: dict[str, Any], demo_steps: float
+) -> list[tuple[str, bool, str]]:
+    """The hybrid's targets for row ``key`` (``name`` in the claims, ``short`` in Fig. 3's): steps
+    against the demonstrator, improvement over its BC start, t."""
+    tg, row = TARGETS, rows[key]
+    checks = [_steps_ratio_check(name, row, tg["hybrid_steps_ratio"], demo_steps)]
+    poi = improvement.get(f"{key} over bc")
+    if poi is not None:
         checks.append(
             (
-                f"hybrid AL-IRL: IQM steps ≤ the demonstrator's ({demo_steps:.1f})",
-                row["stats"]["mean_steps"]["iqm"][0] <= demo_steps,
-                _iqm(row),
+                f"{name}: probability of improvement over BC (the paper's DNN, its start) ≥ "
+                f"{tg['hybrid_improvement_over_bc']:g}",
+                poi[0] >= tg["hybrid_improvement_over_bc"],
+                format_interval(poi, 2),
             )
         )
-    return checks
+    if "bc" in rows:
+        bc = {run["seed"]: run["test"]["mean_steps"] for run in rows["bc"]["runs"]}
+        faster = [run["test"]["mean_steps"] < bc[run["seed"]] for run in row["runs"] if run["seed"] in bc]
+        checks.append(
+            (
+                f"{name}: the returned policy is faster than that seed's BC start in ≥ "
+                f"{100 * tg['hybrid_faster_than_bc_share']:.0f} % of seeds",
+                bool(faster) and sum(faster) >= tg["hybrid_faster_than_bc_share"] * len(faster),
+                f"{sum(faster)} of {len(faster)} seeds",
+            )
+        )
+    return checks + _t_checks(short, row)
 
 
 def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
@@ -213,31 +249,9 @@ def bar_checks(results: dict[str, Any]) -> list[tuple[str, bool, str]]:
         checks.append(_steps_check("library BC", rows["bc-library"], tg["bc_library_steps"]))
     if "ddpg" in rows:
         checks.append(_steps_check("DDPG (env reward)", rows["ddpg"], tg["ddpg_steps"]))
-    if "al-irl" in rows:
-        row = rows["al-irl"]
-        checks.append(_steps_ratio_check("hybrid AL-IRL", row, tg["hybrid_steps_ratio"], demo_steps))
-        poi = results["improvement"].get("al-irl over bc")
-        if poi is not None:
-            checks.append(
-                (
-                    f"hybrid AL-IRL: probability of improvement over BC (the paper's DNN, its start) ≥ "
-                    f"{tg['hybrid_improvement_over_bc']:g}",
-                    poi[0] >= tg["hybrid_improvement_over_bc"],
-                    format_interval(poi, 2),
-                )
-            )
-        if "bc" in rows:
-            bc = {run["seed"]: run["test"]["mean_steps"] for run in rows["bc"]["runs"]}
-            faster = [run["test"]["mean_steps"] < bc[run["seed"]] for run in row["runs"] if run["seed"] in bc]
-            checks.append(
-                (
-                    f"hybrid AL-IRL: the returned policy is faster than that seed's BC start in ≥ "
-                    f"{100 * tg['hybrid_faster_than_bc_share']:.0f} % of seeds",
-                    bool(faster) and sum(faster) >= tg["hybrid_faster_than_bc_share"] * len(faster),
-                    f"{sum(faster)} of {len(faster)} seeds",
-                )
-            )
-        checks += _t_checks("hybrid", row)
+    for key, name, short in HYBRID_ROWS:
+        if key in rows:
+            checks += _hybrid_checks(key, name, short, rows, results["improvement"], demo_steps)
     if "al-irl-pure" in rows:
         row = rows["al-irl-pure"]
         checks.append(_steps_ratio_check("pure AL-IRL", row, tg["pure_steps_ratio"], demo_steps))
@@ -409,7 +423,7 @@ def render_report(results: dict[str, Any]) -> str:
         if not row["exact"]:
             lines.append(f"- {row['label']}: {row['runs'][0]['training']['text']}")
     lines.append("")
-    for key in ("al-irl", "al-irl-pure"):
+    for key in ("al-irl", "al-irl-es", "al-irl-pure"):
         if key in rows:
             lines += [f"{rows[key]['label']}, every training seed:", "", *_al_irl_seeds(rows[key]), ""]
             lines += [f"{rows[key]['label']}, training seed 0:", "", *_iterations(rows[key]["runs"][0]["training"]), ""]

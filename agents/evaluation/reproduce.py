@@ -214,7 +214,7 @@ def _check_seed_roles(demos: Demonstrations, cfg: ReproduceConfig, demos_path: P
     test = set(range(cfg.test_seed, cfg.test_seed + cfg.test_episodes))
     if set(demos.seeds.tolist()) & test:
         raise ValueError(f"{demos_path}: demonstration seeds overlap the test seeds {min(test)}..{max(test)}")
-    for key in ("al-irl", "al-irl-pure"):
+    for key in ("al-irl", "al-irl-es", "al-irl-pure"):
         for seed in task_seeds(key, cfg):
             al = row_config(key, cfg).with_seed(seed)
             for first in (al.mc_seed, al.mc_seed + 10_000):  # the Monte-Carlo seeds and the noise floor's second set

@@ -27,6 +27,9 @@ from shepherd_phys.fileio import atomic_path, write_json_atomic
 IMPROVEMENTS = (
     ("al-irl", "bc"),
     ("al-irl", "demonstrator"),
+    ("al-irl-es", "bc"),
+    ("al-irl-es", "al-irl"),
+    ("al-irl-es", "demonstrator"),
     ("al-irl-pure", "demonstrator"),
     ("ddpg", "ddpg-paper"),
     ("dagger", "bc"),

@@ -38,6 +38,7 @@ ROWS: tuple[Row, ...] = (
     Row("ddpg-paper", "DDPG (env reward, the paper's settings)", "ddpg"),
     Row("dagger", "DAgger (BC asking the demonstrator)", "dagger"),
     Row("al-irl", "Hybrid AL-IRL", "al-irl"),
+    Row("al-irl-es", "Hybrid AL-IRL, ES as the RL step", "al-irl"),
     Row("al-irl-pure", "AL-IRL as published (pure)", "al-irl"),
 )
 """Table III's rows, in table order."""
@@ -45,6 +46,7 @@ ROW = {row.key: row for row in ROWS}
 LEARNED = tuple(row.key for row in ROWS if row.kind is not None)
 LONGEST_FIRST = (
     "al-irl-pure",
+    "al-irl-es",
     "al-irl",
     "dagger",
     "ddpg",
@@ -55,9 +57,10 @@ LONGEST_FIRST = (
     "strombom",
 )
 """The order tasks are handed to the workers (longest first keeps both cores busy to the end)."""
-OPT_IN = ("dagger",)
-"""Rows a run holds only when asked (``--rows``): DAgger is not in the paper, asks a built-in
-demonstrator (not a person) and would take the default run past its time budget."""
+OPT_IN = ("dagger", "al-irl-es")
+"""Rows a run holds only when asked (``--rows``): neither is in the paper. DAgger asks a built-in
+demonstrator (not a person) and would take the default run past its time budget; the ES hybrid
+replaces the paper's DDPG step (``ALIRLConfig.evolution``)."""
 DEFAULT_ROWS = tuple(row.key for row in ROWS if row.key not in OPT_IN)
 
 
@@ -83,6 +86,8 @@ class ReproduceConfig:
     """Overrides of the hybrid ``ALIRLConfig`` (empty: its defaults)."""
     al_irl_pure: dict[str, Any] = field(default_factory=dict)
     """Overrides of ``ALIRLConfig.pure()`` (empty: its defaults)."""
+    al_irl_es: dict[str, Any] = field(default_factory=dict)
+    """Overrides of ``ALIRLConfig.evolution()`` (empty: its defaults; its BC takes ``bc_epochs``)."""
     dagger: dict[str, Any] = field(default_factory=dict)
     """Overrides of ``DAggerConfig`` (empty: its defaults; its BC takes ``bc_epochs``)."""
     workers: int = 0
@@ -123,6 +128,7 @@ QUICK = ReproduceConfig(
         "kmeans_n_init": 1,
     },
     al_irl_pure={"max_iterations": 2, "ddpg_steps": 800, "mc_episodes": 2, "k": 20, "kmeans_n_init": 1},
+    al_irl_es={"max_iterations": 2, "mc_episodes": 2, "k": 20, "kmeans_n_init": 1},
     dagger={"rounds": 1, "episodes": 2, "mc_episodes": 2},
 )
 """A smoke run of a minute or so that still writes every file (two seeds, so the statistics have a spread)."""
@@ -152,6 +158,9 @@ def row_config(key: str, cfg: ReproduceConfig) -> Any:
         return dataclasses.replace(base, bc=dataclasses.replace(base.bc, **epochs))
     if key == "al-irl-pure":
         return ALIRLConfig.pure(**cfg.al_irl_pure)
+    if key == "al-irl-es":
+        base = ALIRLConfig.evolution(**cfg.al_irl_es)
+        return dataclasses.replace(base, bc=dataclasses.replace(base.bc, **epochs))
     raise ValueError(f"no learned row {key!r}; learned rows: {', '.join(LEARNED)}")
 
 

@@ -46,6 +46,10 @@ discounted time spent at the goal a coordinate of mu. Its RL step returns the sn
 largest w . mu (``snapshot_every``, ``success_guard=False``): a DDPG run from a random actor
 reaches good policies and drifts away from them again, so the last actor is an arbitrary one.
 
+``ALIRLConfig(rl_step="es")`` replaces DDPG by evolution strategies on the same objective, w . mu
+per episode (``ALIRL.es_step``; ``agents.rl.es`` says why): no critic, so a step from the BC start
+cannot lose the task the way DDPG's first actor updates do (NOTES.md, session 9).
+
 ``ALIRL`` runs the algorithm as steps, one method each, in the order ``ALIRL.train`` calls them;
 ``train_al_irl`` is the entry point. Progress goes to an ``agents.logger.Logger``: a line per
 iteration and the ``al_irl/...`` scalars at step i (0 for pi_0); nothing is printed.
@@ -63,16 +67,22 @@ from typing import Any
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from agents.bc import BCConfig, train_bc
 from agents.checkpoint import check_fits, checked_array, has_checkpoint, load_checkpoint, save_checkpoint
 from agents.data.demonstrations import Demonstrations
-from agents.irl.feature_expectations import feature_expectations, policy_feature_expectations
+from agents.irl.feature_expectations import (
+    discounted_feature_sum,
+    feature_expectations,
+    policy_feature_expectations,
+)
 from agents.irl.features import RBFFeatureMap, check_background_radius
 from agents.irl.projection import projection_init, projection_step
 from agents.irl.selection import SnapshotSelection, chosen_iteration
 from agents.logger import Logger, NullLogger
 from agents.rl.ddpg import DDPG, DDPGConfig
+from agents.rl.es import Episodes, ESConfig, EvolutionStrategy
 from agents.rl.networks import Actor, ActorPolicy, Critic
 from agents.rl.rewards import LinearFeatureReward, RewardFunction
 from agents.seeding import check_training_seed
@@ -81,6 +91,9 @@ from shepherd_phys.fileio import write_json_atomic
 from shepherd_phys.layout import ObservationLayout
 from shepherd_phys.policies import RandomPolicy
 from shepherd_phys.rollout import summarise
+
+RL_STEPS = ("ddpg", "es")
+"""The RL steps ``ALIRLConfig.rl_step`` names."""
 
 
 def _default_ddpg() -> DDPGConfig:
@@ -173,7 +186,14 @@ class ALIRLConfig:
     bc: BCConfig = field(default_factory=BCConfig)
     """BC settings used when ``bc_init`` and no BC actor is passed in."""
     ddpg: DDPGConfig = field(default_factory=_default_ddpg)
-    """DDPG settings; its ``seed`` (episode seeds seed, seed+1, ...) is disjoint from demo/test seeds."""
+    """DDPG settings; its ``seed`` (episode seeds seed, seed+1, ...) is disjoint from demo/test seeds.
+    Its ``hidden`` and ``obs_scale`` are the actor's with either RL step."""
+    rl_step: str = "ddpg"
+    """The RL step: "ddpg" (the paper's) or "es", evolution strategies on w . mu from the policy chosen
+    so far (``agents.rl.es``; ``ALIRL.es_step``), which needs ``bc_init``: ES fine-tunes, it does not
+    learn from a random actor within its budget."""
+    es: ESConfig = field(default_factory=ESConfig)
+    """ES settings with ``rl_step="es"`` (its seeds are disjoint from every other episode seed)."""
     seed: int = 0
     """Seed of K-means."""
     mc_seed: int = 20_000
@@ -192,6 +212,10 @@ class ALIRLConfig:
             raise ValueError("ALIRLConfig.background_feature=False needs a background_radius > 0")
         if self.goal_feature and not self.absorbing_goal:
             raise ValueError("ALIRLConfig.goal_feature needs absorbing_goal")
+        if self.rl_step not in RL_STEPS:
+            raise ValueError(f"ALIRLConfig.rl_step must be one of {', '.join(RL_STEPS)}, got {self.rl_step!r}")
+        if self.rl_step == "es" and not self.bc_init:
+            raise ValueError('ALIRLConfig.rl_step="es" needs bc_init (ES fine-tunes a BC actor)')
 
     @classmethod
     def pure(cls, **overrides: Any) -> ALIRLConfig:
@@ -217,6 +241,15 @@ class ALIRLConfig:
             }
         )
 
+    @classmethod
+    def evolution(cls, **overrides: Any) -> ALIRLConfig:
+        """The hybrid with evolution strategies as its RL step (``rl_step="es"``), the goal as its own
+        feature (without it w . mu can pay for a flock parked beside the target: NOTES.md, "Does the
+        hybrid's learned reward pay for speed?") and at most 2 iterations: an ES step of the default
+        budget plays 5,440 episodes (over a million env steps, in batches of 272), several times the
+        time of the hybrid's DDPG step."""
+        return cls(**{"rl_step": "es", "goal_feature": True, "max_iterations": 2, **overrides})
+
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["ddpg"] = self.ddpg.to_dict()
@@ -229,14 +262,15 @@ class ALIRLConfig:
         ddpg = DDPGConfig.from_dict(d.pop("ddpg"))
         bc = dict(d.pop("bc"))
         bc["hidden"] = tuple(bc["hidden"])
-        return cls(**d, ddpg=ddpg, bc=BCConfig(**bc))
+        es = ESConfig(**d.pop("es", {}))  # a run saved before the ES step: its defaults
+        return cls(**d, ddpg=ddpg, bc=BCConfig(**bc), es=es)
 
     def with_seed(self, s: int) -> ALIRLConfig:
         """This config for training seed ``s``: every seed it draws moved by ``s`` (``s = 0``: an equal config).
 
         K-means ``seed`` + s, BC ``bc.seed`` + s, DDPG ``ddpg.seed`` + s (its episode seeds move with
-        it) and the Monte-Carlo episodes ``mc_seed`` + 1000 s, so that the training seeds' Monte-Carlo
-        sets do not overlap (``mc_episodes`` <= 1000). With the default ``mc_seed`` (20_000) and s in
+        it), ES ``es.seed`` + 10_000 s and the Monte-Carlo episodes ``mc_seed`` + 1000 s, so that the
+        training seeds' Monte-Carlo sets do not overlap (``mc_episodes`` <= 1000). With the default ``mc_seed`` (20_000) and s in
         0..1000 they stay clear of the test seeds 5000..5049 and the demonstration seeds 0..19.
         ``s`` must be a training seed (``agents.seeding.check_training_seed``): else ``ValueError``.
         """
@@ -247,6 +281,7 @@ class ALIRLConfig:
             mc_seed=self.mc_seed + 1_000 * s,
             bc=self.bc.with_seed(s),
             ddpg=self.ddpg.with_seed(s),
+            es=self.es.with_seed(s),
         )
 
 
@@ -383,6 +418,26 @@ def feature_reward(fmap: RBFFeatureMap, w: np.ndarray, cfg: ALIRLConfig, env_con
     goal_weight = float(w[fmap.n_features]) if cfg.goal_feature else None
     layout = ObservationLayout(env_config.dog.n_dogs)
     return AbsorbingGoalReward(reward, cfg.gamma, env_config.task.success_radius, goal_weight, layout)
+
+
+class LearnedReturn:
+    """The ES step's objective: w . (each episode's discounted feature sum, Eq. 22 with the absorbing
+    goal of ``cfg``), the quantity DDPG's value estimates on R = w . phi (``feature_reward``)."""
+
+    def __init__(self, fmap: RBFFeatureMap, w: np.ndarray, cfg: ALIRLConfig) -> None:
+        self.fmap, self.w, self.cfg = fmap, w, cfg
+
+    def __call__(self, episodes: Episodes) -> np.ndarray:
+        cfg = self.cfg
+        return np.array(
+            [
+                self.w
+                @ discounted_feature_sum(
+                    self.fmap, obs[: n + 1], cfg.gamma, bool(arrived), cfg.absorbing_goal, cfg.goal_feature
+                )
+                for obs, n, arrived in zip(episodes.observations, episodes.lengths, episodes.arrived)
+            ]
+        )
 
 
 def _mc_stats(mu: np.ndarray, mu_expert: np.ndarray, episodes: list) -> dict[str, Any]:
@@ -553,6 +608,7 @@ _SCALARS = {  # al_irl/<tag> <- an iteration's statistic, logged where present
     "w_mu_demonstrator": "reward_demonstrator",
     "actor_saturation": "actor_saturation",
     "ddpg_seconds": "ddpg_seconds",
+    "es_seconds": "es_seconds",
 }
 
 
@@ -658,11 +714,15 @@ class ALIRL:
         self.report()
 
     def iteration(self) -> None:
-        """One pass of the loop: pi_i from the RL step on the current theta, then the projection."""
-        agent = self.agent_for(len(self.state.stats))
-        actor_state, mu, stats = self.rl_step(agent, self.reward_weights())
+        """One pass of the loop: pi_i from the RL step (``cfg.rl_step``) on the current theta, then the projection."""
+        i, w = len(self.state.stats), self.reward_weights()
+        if self.cfg.rl_step == "es":
+            actor_state, mu, stats = self.es_step(i, w)
+        else:
+            agent = self.agent_for(i)
+            actor_state, mu, stats = self.rl_step(agent, w)
+            self.state.agent_state = _agent_state(agent)
         self.project(mu, stats, actor_state)
-        self.state.agent_state = _agent_state(agent)
         self.state.wall_time = self.wall_time()
         self.report()
 
@@ -701,6 +761,46 @@ class ALIRL:
         stats["reward_policy"] = float(w @ mu)
         stats["reward_demonstrator"] = float(w @ self.mu_expert)
         return actor_state, mu, stats
+
+    def es_step(self, i: int, w: np.ndarray) -> tuple[dict, np.ndarray, dict[str, Any]]:
+        """Iteration i's RL step with ``cfg.rl_step="es"``: ``cfg.es.iterations`` of ES on
+        ``LearnedReturn`` (w . mu per episode) from the policy chosen so far (with ``restart_from_best``;
+        else the last one; the BC start before any). The centre is offered to
+        ``SnapshotSelection`` at the start and every ``cfg.es.snapshot_every`` iterations, each with
+        its Monte-Carlo mu, as DDPG's snapshots are; returns the kept one as ``rl_step`` does.
+
+        Its episodes are seeds ``cfg.es.seed`` + (i - 1) * iterations * episodes .. (fresh every ES
+        iteration) and its perturbations come from a generator seeded by (``cfg.es.seed``, i), so a
+        resumed run repeats the iteration exactly. ES scalars go to the logger at step
+        (i - 1) * iterations + j as ``es/centre_w_mu`` and ``es/centre_steps``.
+        """
+        cfg, state, es_cfg = self.cfg, self.state, self.cfg.es
+        start_state = state.best_actor if cfg.restart_from_best else state.actors[-1]
+        start = Actor(*self.demos.sizes, cfg.ddpg.hidden, cfg.ddpg.obs_scale)
+        start.load_state_dict(self.actor_init if start_state is None else start_state)
+        first_seed = es_cfg.seed + (i - 1) * es_cfg.iterations * es_cfg.episodes
+        search = EvolutionStrategy(start, es_cfg, self.env_config, np.random.default_rng([es_cfg.seed, i]), first_seed)
+        objective = LearnedReturn(self.feature_map, w, cfg)
+        selection = SnapshotSelection(w, cfg.success_guard)
+        t0 = time.perf_counter()
+        kept: tuple[Actor, np.ndarray, dict[str, Any]] | None = None
+        for j in tqdm(range(es_cfg.iterations + 1), desc=f"es (iteration {i})", disable=not self.progress, leave=False):
+            if j > 0:
+                trace = search.step(objective)
+                step = (i - 1) * es_cfg.iterations + j
+                self.logger.scalar("es/centre_w_mu", trace["centre_value"], step)
+                self.logger.scalar("es/centre_steps", trace["centre_steps"], step)
+            if j % es_cfg.snapshot_every == 0 or j == es_cfg.iterations:
+                actor = search.actor()
+                mu, stats = self.estimate(ActorPolicy(actor, "al-irl"))
+                if selection.offer(mu, stats):
+                    kept = (actor, mu, stats)
+        actor, mu, stats = kept
+        stats["es_seconds"] = time.perf_counter() - t0
+        stats["actor_saturation"] = actor.saturation(self.demo_states)
+        stats["reward_policy"] = float(w @ mu)
+        stats["reward_demonstrator"] = float(w @ self.mu_expert)
+        return actor.state_dict(), mu, stats
 
     def estimate(self, policy: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """mu(policy) by Monte Carlo (``monte_carlo_mu``) and its episodes' statistics with ``distance`` ||mu_E - mu||."""

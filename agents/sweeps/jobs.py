@@ -46,7 +46,7 @@ EPISODE_COLUMNS = (*METRICS, *CONTACT_COLUMNS)
 AL_IRL_COLUMNS = (*METRICS, "train_seconds", "chosen_iteration", "final_t", "chosen_distance")
 TIMINGS = ("seconds", "cpu_seconds")
 """The timings ``run_cell`` adds to every row it returns, whatever its status."""
-AL_IRL_FIXED = frozenset({"bc", "ddpg", "seed"})
+AL_IRL_FIXED = frozenset({"bc", "ddpg", "es", "seed"})
 """ALIRLConfig fields a sweep does not set directly (the sweep seed moves all seeds: ``with_seed``)."""
 
 
@@ -160,15 +160,16 @@ def _run_evaluate(cell: CellFields, seed: int) -> dict[str, Any]:
 
 # -- al_irl (train + evaluate) ---------------------------------------------------------------------
 def _al_irl_learning_fields() -> frozenset[str]:
-    """ALIRLConfig's fields by name (``k``, ``ddpg_steps``, ...) and its BC and DDPG settings as
-    ``bc.<field>`` / ``ddpg.<field>`` (``bc.epochs``, ``ddpg.actor_lr``); seeds follow the sweep seed, and
-    ``bc.per_dog`` is left out (AL-IRL's DDPG starts from a centralised BC actor)."""
+    """ALIRLConfig's fields by name (``k``, ``ddpg_steps``, ``rl_step``, ...) and its BC, DDPG and ES settings
+    as ``bc.<field>`` / ``ddpg.<field>`` / ``es.<field>`` (``bc.epochs``, ``ddpg.actor_lr``, ``es.iterations``);
+    seeds follow the sweep seed, and ``bc.per_dog`` is left out (AL-IRL's DDPG starts from a centralised BC actor)."""
     from agents.bc import BCConfig
     from agents.irl.al_irl import ALIRLConfig
     from agents.rl.ddpg import DDPGConfig
+    from agents.rl.es import ESConfig
 
     names = {f.name for f in dataclasses.fields(ALIRLConfig)} - AL_IRL_FIXED
-    for prefix, cls in (("bc", BCConfig), ("ddpg", DDPGConfig)):
+    for prefix, cls in (("bc", BCConfig), ("ddpg", DDPGConfig), ("es", ESConfig)):
         names |= {f"{prefix}.{f.name}" for f in dataclasses.fields(cls) if f.name not in ("seed", "per_dog")}
     return frozenset(names)
 
@@ -190,12 +191,13 @@ def _al_irl_config(cell: CellFields, seed: int) -> Any:
     from agents.irl.al_irl import ALIRLConfig
 
     base = ALIRLConfig.pure() if cell.params["pure"] else ALIRLConfig()
-    top, nested = _nest(cell.learning, ("bc", "ddpg"))
+    top, nested = _nest(cell.learning, ("bc", "ddpg", "es"))
     try:
         return dataclasses.replace(
             base,
             bc=dataclasses.replace(base.bc, **nested["bc"]),
             ddpg=dataclasses.replace(base.ddpg, **nested["ddpg"]),
+            es=dataclasses.replace(base.es, **nested["es"]),
             **top,
         ).with_seed(seed)
     except TypeError as exc:  # a value of the wrong type for its field
@@ -249,14 +251,16 @@ def _run_al_irl(cell: CellFields, seed: int) -> dict[str, Any]:
 
 # -- transfer (train once, evaluate in the cell's world) -----------------------------------------
 TRANSFER_BUDGETS = ("bc_epochs", "ddpg_steps")
-"""``ReproduceConfig`` budgets a transfer cell may set; AL-IRL's are ``al_irl.<field>`` / ``al_irl_pure.<field>``."""
+"""``ReproduceConfig`` budgets a transfer cell may set; AL-IRL's are ``al_irl.<field>`` / ``al_irl_es.<field>`` /
+``al_irl_pure.<field>``."""
 
 
 def _transfer_learning_fields() -> frozenset[str]:
     from agents.irl.al_irl import ALIRLConfig
 
     names = {f.name for f in dataclasses.fields(ALIRLConfig)} - AL_IRL_FIXED
-    return frozenset({*TRANSFER_BUDGETS, *(f"{group}.{n}" for group in ("al_irl", "al_irl_pure") for n in names)})
+    groups = ("al_irl", "al_irl_es", "al_irl_pure")
+    return frozenset({*TRANSFER_BUDGETS, *(f"{group}.{n}" for group in groups for n in names)})
 
 
 def _transfer_plan(cell: CellFields, seed: int) -> tuple[str, ShepherdConfig, Any]:
@@ -273,11 +277,11 @@ def _transfer_plan(cell: CellFields, seed: int) -> tuple[str, ShepherdConfig, An
     for name, low in (("demo_episodes", 1), ("episodes", 1), ("demo_seed", 0), ("test_seed", 0)):
         if not isinstance(p[name], int) or isinstance(p[name], bool) or p[name] < low:
             raise ValueError(f"transfer {name} must be an integer >= {low}, got {p[name]!r}")
-    top, nested = _nest(cell.learning, ("al_irl", "al_irl_pure"))
+    top, nested = _nest(cell.learning, ("al_irl", "al_irl_es", "al_irl_pure"))
     budgets: dict[str, Any] = {**top, **nested}
     try:
         cfg = ReproduceConfig(**budgets)
-        for group, key in (("al_irl", "al-irl"), ("al_irl_pure", "al-irl-pure")):
+        for group, key in (("al_irl", "al-irl"), ("al_irl_es", "al-irl-es"), ("al_irl_pure", "al-irl-pure")):
             if budgets[group]:  # settings of an AL-IRL row are checked whichever row the cell trains
                 row_config(key, cfg)
         train_cfg = row_config(p["row"], cfg).with_seed(seed)
