@@ -127,3 +127,16 @@ def test_the_es_hybrid_is_opt_in_and_judged_on_its_own_row() -> None:
     assert any(claim.startswith("Fig. 3 (hybrid, ES)") for claim in checks)
     gate = {claim: met for claim, met, _ in bar_checks(_gate(results, 1.0, 1.0, 200.0))}
     assert "hybrid AL-IRL, ES step: IQM success ≥ 95 %" in gate
+
+
+def test_the_es_rows_budget_reaches_its_config_and_bad_budgets_are_refused() -> None:
+    from agents.evaluation.rows import QUICK, row_config
+    from agents.rl.es import ESConfig
+
+    cfg = row_config("al-irl-es", QUICK)
+    assert cfg.rl_step == "es" and cfg.goal_feature and cfg.bc.epochs == QUICK.bc_epochs
+    assert cfg.es == ESConfig(iterations=2, pairs=1, episodes=2, snapshot_every=1)  # the smoke run's tiny search
+    with pytest.raises(ValueError, match="ESConfig.iterations must be an integer >= 1"):
+        row_config("al-irl-es", ReproduceConfig(al_irl_es={"es": {"iterations": 0}}))
+    with pytest.raises(TypeError):
+        row_config("al-irl-es", ReproduceConfig(al_irl_es={"es": {"no_such_field": 1}}))

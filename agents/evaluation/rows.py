@@ -87,7 +87,8 @@ class ReproduceConfig:
     al_irl_pure: dict[str, Any] = field(default_factory=dict)
     """Overrides of ``ALIRLConfig.pure()`` (empty: its defaults)."""
     al_irl_es: dict[str, Any] = field(default_factory=dict)
-    """Overrides of ``ALIRLConfig.evolution()`` (empty: its defaults; its BC takes ``bc_epochs``)."""
+    """Overrides of ``ALIRLConfig.evolution()`` (empty: its defaults; its BC takes ``bc_epochs``); ``es`` is a
+    dict of ``ESConfig`` fields."""
     dagger: dict[str, Any] = field(default_factory=dict)
     """Overrides of ``DAggerConfig`` (empty: its defaults; its BC takes ``bc_epochs``)."""
     workers: int = 0
@@ -128,7 +129,13 @@ QUICK = ReproduceConfig(
         "kmeans_n_init": 1,
     },
     al_irl_pure={"max_iterations": 2, "ddpg_steps": 800, "mc_episodes": 2, "k": 20, "kmeans_n_init": 1},
-    al_irl_es={"max_iterations": 2, "mc_episodes": 2, "k": 20, "kmeans_n_init": 1},
+    al_irl_es={
+        "max_iterations": 2,
+        "mc_episodes": 2,
+        "k": 20,
+        "kmeans_n_init": 1,
+        "es": {"iterations": 2, "pairs": 1, "episodes": 2, "snapshot_every": 1},
+    },
     dagger={"rounds": 1, "episodes": 2, "mc_episodes": 2},
 )
 """A smoke run of a minute or so that still writes every file (two seeds, so the statistics have a spread)."""
@@ -140,6 +147,7 @@ def row_config(key: str, cfg: ReproduceConfig) -> Any:
     from agents.dagger import DAggerConfig
     from agents.irl.al_irl import ALIRLConfig
     from agents.rl.ddpg import DDPGConfig
+    from agents.rl.es import ESConfig
 
     epochs = {} if cfg.bc_epochs is None else {"epochs": cfg.bc_epochs}
     steps = {} if cfg.ddpg_steps is None else {"total_steps": cfg.ddpg_steps}
@@ -159,7 +167,10 @@ def row_config(key: str, cfg: ReproduceConfig) -> Any:
     if key == "al-irl-pure":
         return ALIRLConfig.pure(**cfg.al_irl_pure)
     if key == "al-irl-es":
-        base = ALIRLConfig.evolution(**cfg.al_irl_es)
+        overrides = dict(cfg.al_irl_es)
+        if "es" in overrides:
+            overrides["es"] = ESConfig(**overrides["es"])
+        base = ALIRLConfig.evolution(**overrides)
         return dataclasses.replace(base, bc=dataclasses.replace(base.bc, **epochs))
     raise ValueError(f"no learned row {key!r}; learned rows: {', '.join(LEARNED)}")
 
