@@ -48,8 +48,8 @@ from agents.irl.al_irl import ALIRLConfig, LearnedReturn, fit_feature_map, monte
 from agents.irl.feature_expectations import feature_expectations
 from agents.irl.projection import projection_init
 from agents.registry import algorithm
-from agents.rl.es import ESConfig, EvolutionStrategy, Population, minus_steps
-from agents.rl.networks import ActorPolicy
+from agents.rl.es import ESConfig, EvolutionStrategy, minus_steps
+from agents.rl.networks import Actor, ActorPolicy
 from shepherd_phys.builtin import builtin_policy
 from shepherd_phys.config import make_config
 from shepherd_phys.fileio import write_json_atomic
@@ -73,21 +73,20 @@ def search(seed: int, demos: Any, env_config: Any, args: argparse.Namespace) -> 
     """BC for training seed ``seed``, then the ES search from it; the validation trace."""
     with tempfile.TemporaryDirectory() as tmp:
         start = algorithm("bc").train(BCConfig().with_seed(seed), demos, f"{tmp}/bc").policy().actor
-    pop = Population(start)
 
-    def validate(theta: np.ndarray) -> float:
-        policy = ActorPolicy(pop.actor(theta), "es")
+    def validate(actor: Actor) -> float:
+        policy = ActorPolicy(actor, "es")
         return float(evaluate(policy, env_config, args.eval_episodes, args.eval_seed, progress=False).steps.mean())
 
     objective = learned_objective(seed, demos, env_config, args.goal_feature) if args.objective == "learned" else None
     es_cfg = ESConfig(args.iterations, args.pairs, args.sigma, args.lr, args.episodes)
     es = EvolutionStrategy(start, es_cfg, env_config, np.random.default_rng(seed), MC_SEED)
-    trace = [{"iteration": 0, "validation_steps": validate(es.theta)}]
+    trace = [{"iteration": 0, "validation_steps": validate(es.actor())}]
     t0 = time.perf_counter()
     for it in range(1, args.iterations + 1):
         centre = es.step(minus_steps if objective is None else objective)
         if it % args.eval_every == 0 or it == args.iterations:
-            row = {"iteration": it, "centre_mc_steps": centre["centre_steps"], "validation_steps": validate(es.theta)}
+            row = {"iteration": it, "centre_mc_steps": centre["centre_steps"], "validation_steps": validate(es.actor())}
             if objective is not None:
                 row["centre_w_mu"] = centre["centre_value"]
             trace.append(row)

@@ -757,9 +757,7 @@ class ALIRL:
         t0 = time.perf_counter()
         actor_state, mu, stats = _learn(agent, self.cfg, w, self.estimate, self.progress)
         stats["ddpg_seconds"] = time.perf_counter() - t0
-        stats["actor_saturation"] = agent.actor.module.saturation(self.demo_states)  # the chosen snapshot's
-        stats["reward_policy"] = float(w @ mu)
-        stats["reward_demonstrator"] = float(w @ self.mu_expert)
+        self.record_policy(stats, agent.actor.module, w, mu)  # the agent's actor is the kept snapshot
         return actor_state, mu, stats
 
     def es_step(self, i: int, w: np.ndarray) -> tuple[dict, np.ndarray, dict[str, Any]]:
@@ -797,10 +795,15 @@ class ALIRL:
                     kept = (actor, mu, stats)
         actor, mu, stats = kept
         stats["es_seconds"] = time.perf_counter() - t0
+        self.record_policy(stats, actor, w, mu)
+        return actor.state_dict(), mu, stats
+
+    def record_policy(self, stats: dict[str, Any], actor: Actor, w: np.ndarray, mu: np.ndarray) -> None:
+        """What either RL step adds to pi_i's ``stats``: its actor's saturation on the demonstrated states
+        and w . mu for pi_i and for the demonstrations (the RL step's objective)."""
         stats["actor_saturation"] = actor.saturation(self.demo_states)
         stats["reward_policy"] = float(w @ mu)
         stats["reward_demonstrator"] = float(w @ self.mu_expert)
-        return actor.state_dict(), mu, stats
 
     def estimate(self, policy: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """mu(policy) by Monte Carlo (``monte_carlo_mu``) and its episodes' statistics with ``distance`` ||mu_E - mu||."""
