@@ -91,6 +91,7 @@ def search(seed: int, demos: Any, env_config: Any, args: argparse.Namespace) -> 
                 row["centre_w_mu"] = centre["centre_value"]
             trace.append(row)
             print(f"  seed {seed} iteration {it}: {trace[-1]} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    es.close()
     return {"seed": seed, "trace": trace, "seconds": time.perf_counter() - t0}
 
 

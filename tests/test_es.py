@@ -19,8 +19,14 @@ from agents.policies import load_policy
 from agents.rl.es import ESConfig, EvolutionStrategy, Population, minus_steps, play, rank_gradient
 from agents.rl.networks import Actor
 from shepherd_phys.config import make_config
+from shepherd_phys.vector import ShepherdVectorEnv
 
 TINY_WORLD = make_config("open", n_sheep=3, max_steps=30)
+
+
+def paddocks(n: int) -> ShepherdVectorEnv:
+    """A vector env of ``n`` TINY_WORLD paddocks for ``play``."""
+    return ShepherdVectorEnv(n, config=TINY_WORLD)
 
 
 def right_of_the_flock(episodes) -> np.ndarray:
@@ -61,8 +67,8 @@ def test_es_climbs_an_objective_in_five_iterations() -> None:
     for _ in range(cfg.iterations):
         es.step(right_of_the_flock)
     pop, seeds = Population(start), list(range(900, 904))  # held-out starts
-    before = right_of_the_flock(play(pop, pop.flatten(start)[None], seeds, TINY_WORLD)).mean()
-    after = right_of_the_flock(play(pop, es.theta[None], seeds, TINY_WORLD)).mean()
+    before = right_of_the_flock(play(pop, pop.flatten(start)[None], seeds, paddocks(4))).mean()
+    after = right_of_the_flock(play(pop, es.theta[None], seeds, paddocks(4))).mean()
     assert after > before + 5.0  # measured: -14.6 -> 0.4 paddock units
 
 
@@ -85,11 +91,33 @@ def test_play_scores_every_candidate_on_the_same_starts() -> None:
     start = Actor(6, 2)
     pop = Population(start)
     theta = pop.flatten(start)
-    episodes = play(pop, np.stack([theta, theta]), [3, 4, 5], TINY_WORLD)
+    episodes = play(pop, np.stack([theta, theta]), [3, 4, 5], paddocks(6))
     assert episodes.observations.shape[0] == 6 and episodes.lengths.shape == (6,)
     np.testing.assert_array_equal(episodes.observations[:3], episodes.observations[3:])  # same weights, same seeds
     assert np.all(episodes.steps[~episodes.arrived] == 1000.0)
     np.testing.assert_array_equal(minus_steps(episodes), -episodes.steps)
+
+
+def test_play_replays_its_seeds_in_a_reused_env() -> None:
+    """One env serves a whole search: after other weights and other seeds, a call gives what a
+    fresh env gives, bit for bit (the reset rebuilds every paddock)."""
+    torch.manual_seed(0)
+    pop = Population(Actor(6, 2))
+    theta = pop.flatten(pop.template)
+    thetas = np.stack([theta, theta + 0.05])
+    fresh = play(pop, thetas, [8, 9], paddocks(4))
+    env = paddocks(4)
+    play(pop, np.stack([theta - 0.05, theta]), [1, 2], env)
+    reused = play(pop, thetas, [8, 9], env)
+    np.testing.assert_array_equal(reused.observations, fresh.observations)
+    np.testing.assert_array_equal(reused.lengths, fresh.lengths)
+    np.testing.assert_array_equal(reused.arrived, fresh.arrived)
+
+
+def test_play_refuses_an_env_of_the_wrong_size() -> None:
+    pop = Population(Actor(6, 2))
+    with pytest.raises(ValueError, match="2 actors x 3 seeds = 6 paddocks, got 4"):
+        play(pop, np.stack([pop.flatten(pop.template)] * 2), [1, 2, 3], paddocks(4))
 
 
 @pytest.mark.parametrize("name", ["iterations", "pairs", "episodes", "snapshot_every"])
@@ -123,7 +151,7 @@ def test_learned_return_is_w_dot_the_discounted_feature_sum() -> None:
     w = rng.normal(size=5)
     torch.manual_seed(0)
     pop = Population(Actor(6, 2))
-    episodes = play(pop, pop.flatten(pop.template)[None], [1, 2], TINY_WORLD)
+    episodes = play(pop, pop.flatten(pop.template)[None], [1, 2], paddocks(2))
     values = LearnedReturn(fmap, w, cfg)(episodes)
     for i in range(2):
         n = episodes.lengths[i]

@@ -782,17 +782,22 @@ class ALIRL:
         selection = SnapshotSelection(w, cfg.success_guard)
         t0 = time.perf_counter()
         kept: tuple[Actor, np.ndarray, dict[str, Any]] | None = None
-        for j in tqdm(range(es_cfg.iterations + 1), desc=f"es (iteration {i})", disable=not self.progress, leave=False):
-            if j > 0:
-                trace = search.step(objective)
-                step = (i - 1) * es_cfg.iterations + j
-                self.logger.scalar("es/centre_w_mu", trace["centre_value"], step)
-                self.logger.scalar("es/centre_steps", trace["centre_steps"], step)
-            if j % es_cfg.snapshot_every == 0 or j == es_cfg.iterations:
-                actor = search.actor()
-                mu, stats = self.estimate(ActorPolicy(actor, "al-irl"))
-                if selection.offer(mu, stats):
-                    kept = (actor, mu, stats)
+        try:
+            for j in tqdm(
+                range(es_cfg.iterations + 1), desc=f"es (iteration {i})", disable=not self.progress, leave=False
+            ):
+                if j > 0:
+                    trace = search.step(objective)
+                    step = (i - 1) * es_cfg.iterations + j
+                    self.logger.scalar("es/centre_w_mu", trace["centre_value"], step)
+                    self.logger.scalar("es/centre_steps", trace["centre_steps"], step)
+                if j % es_cfg.snapshot_every == 0 or j == es_cfg.iterations:
+                    actor = search.actor()
+                    mu, stats = self.estimate(ActorPolicy(actor, "al-irl"))
+                    if selection.offer(mu, stats):
+                        kept = (actor, mu, stats)
+        finally:
+            search.close()
         actor, mu, stats = kept
         stats["es_seconds"] = time.perf_counter() - t0
         self.record_policy(stats, actor, w, mu)

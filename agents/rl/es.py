@@ -8,7 +8,7 @@ from a good actor stays near it.
 
 One iteration: ``pairs`` antithetic pairs theta +- sigma eps and the centre theta, all played on the
 same ``episodes`` fresh seeds (common random numbers: the candidates differ by their weights, not
-by their start states) in one ``ShepherdVectorEnv``; each candidate's fitness is the mean of the
+by their start states) in one ``ShepherdVectorEnv`` (built once per search); each candidate's fitness is the mean of the
 objective over its episodes; centred ranks (invariant to the objective's scale); an Adam step of
 ``lr`` along the estimated gradient.
 
@@ -143,12 +143,14 @@ def minus_steps(episodes: Episodes) -> np.ndarray:
     return -episodes.steps
 
 
-def play(pop: Population, thetas: np.ndarray, seeds: list[int], env_config: Any) -> Episodes:
-    """Every actor of ``thetas`` (P, D) on every seed, in one vector env of P * len(seeds) paddocks
-    (actor p's episodes are rows p * E .. p * E + E - 1)."""
+def play(pop: Population, thetas: np.ndarray, seeds: list[int], env: ShepherdVectorEnv) -> Episodes:
+    """Every actor of ``thetas`` (P, D) on every seed, in ``env``'s P * len(seeds) paddocks (actor p's
+    episodes are rows p * E .. p * E + E - 1). ``env`` is reset here with the seeds, which rebuilds
+    every paddock, so one env serves every call."""
     p, e = len(thetas), len(seeds)
+    if env.num_envs != p * e:
+        raise ValueError(f"play needs a vector env of {p} actors x {e} seeds = {p * e} paddocks, got {env.num_envs}")
     layers = pop.layers(thetas)
-    env = ShepherdVectorEnv(p * e, config=env_config)
     obs, _ = env.reset(seed=seeds * p)
     history = [obs.reshape(p * e, -1)]
     done = np.zeros(p * e, bool)
@@ -163,7 +165,6 @@ def play(pop: Population, thetas: np.ndarray, seeds: list[int], env_config: Any)
         if ended.any():
             done |= ended
             env.pause(done.copy())
-    env.close()
     return Episodes(np.stack(history, axis=1), lengths, arrived)
 
 
@@ -179,10 +180,14 @@ def rank_gradient(eps: np.ndarray, fitness: np.ndarray, sigma: float) -> np.ndar
 
 
 class EvolutionStrategy:
-    """The ES search from ``start``: ``step`` runs one iteration; ``theta`` is the current centre."""
+    """The ES search from ``start``: ``step`` runs one iteration; ``theta`` is the current centre.
+
+    It owns the vector env its candidates play in, built once (building one costs about a tenth of
+    an iteration); ``close`` releases it."""
 
     def __init__(self, start: Actor, cfg: ESConfig, env_config: Any, rng: np.random.Generator, first_seed: int) -> None:
-        self.cfg, self.env_config, self.rng = cfg, env_config, rng
+        self.cfg, self.rng = cfg, rng
+        self.env = ShepherdVectorEnv((2 * cfg.pairs + 1) * cfg.episodes, config=env_config)
         self.population = Population(start)
         self.theta = self.population.flatten(start)
         self.m, self.v = np.zeros_like(self.theta), np.zeros_like(self.theta)
@@ -196,7 +201,7 @@ class EvolutionStrategy:
         thetas = np.concatenate([self.theta[None], self.theta + cfg.sigma * eps, self.theta - cfg.sigma * eps])
         seeds = list(range(self.next_seed, self.next_seed + cfg.episodes))
         self.next_seed += cfg.episodes
-        episodes = play(self.population, thetas, seeds, self.env_config)
+        episodes = play(self.population, thetas, seeds, self.env)
         values = np.asarray(objective(episodes), dtype=np.float64).reshape(len(thetas), cfg.episodes)
         grad = rank_gradient(eps, values[1:].mean(axis=1), cfg.sigma)
         self.iteration += 1
@@ -210,3 +215,7 @@ class EvolutionStrategy:
     def actor(self) -> Actor:
         """The current centre as an ``Actor``."""
         return self.population.actor(self.theta)
+
+    def close(self) -> None:
+        """Release the vector env."""
+        self.env.close()
