@@ -47,7 +47,7 @@ from agents.data.demonstrations import Demonstrations
 from agents.logger import Logger, NullLogger
 from agents.rl.networks import OBS_SCALE, Actor, ActorPolicy
 from agents.seeding import check_training_seed
-from shepherd_phys.config import check_int, check_real
+from shepherd_phys.config import check_dataclass_fields
 
 MAX_LR = 1.0
 """Largest accepted learning rate: beyond it SGD and Adam diverge on this loss."""
@@ -89,19 +89,23 @@ class BCConfig:
     def __post_init__(self) -> None:
         if self.variant not in ("paper", "library"):
             raise ValueError(f"BCConfig.variant must be 'paper' or 'library', got {self.variant!r}")
-        check_hidden(self.hidden, "BCConfig")
-        for name in ("epochs", "batch_size", "torch_threads"):
-            check_int(f"BCConfig.{name}", getattr(self, name), 1)
-        check_int("BCConfig.patience", self.patience, 0)
-        check_int("BCConfig.seed", self.seed, 0)
-        check_real("BCConfig.lr", self.lr, 0.0, MAX_LR, strict=True)
-        check_real("BCConfig.obs_scale", self.obs_scale, 0.0, strict=True)
-        check_real("BCConfig.weight_decay", self.weight_decay, 0.0, 1.0)
+        object.__setattr__(self, "hidden", check_hidden(self.hidden, "BCConfig"))
+        check_dataclass_fields(
+            self,
+            "BCConfig",
+            ints={"epochs": 1, "batch_size": 1, "torch_threads": 1, "patience": 0, "seed": 0},
+            reals={
+                "lr": (0.0, MAX_LR, True),
+                "obs_scale": (0.0, None, True),
+                "weight_decay": (0.0, 1.0, False),
+                "momentum": (0.0, 1.0, False),
+                "val_fraction": (0.0, 1.0, False),
+            },
+            checked_by_caller=("variant", "hidden"),
+        )
         for name in ("momentum", "val_fraction"):  # in [0, 1)
-            if check_real(f"BCConfig.{name}", getattr(self, name), 0.0, 1.0) == 1.0:
+            if getattr(self, name) == 1.0:
                 raise ValueError(f"BCConfig.{name} must be in [0, 1), got 1.0")
-        if not isinstance(self.per_dog, bool):
-            raise ValueError(f"BCConfig.per_dog must be true or false, got {self.per_dog!r}")
 
     @classmethod
     def library(cls, **overrides: Any) -> BCConfig:

@@ -31,6 +31,7 @@ plain names that stay inside the directory; tensors must be finite, on save and 
 from __future__ import annotations
 
 import io
+import numbers
 import pickle
 import re
 import shutil
@@ -88,23 +89,25 @@ def check_kind(kind: Any) -> str:
 
 
 def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
 
 
-def check_hidden(hidden: Any, where: str) -> None:
-    """``ValueError`` naming ``where`` unless ``hidden`` is 1..MAX_LAYERS widths in 1..MAX_WIDTH."""
+def check_hidden(hidden: Any, where: str) -> tuple[int, ...]:
+    """``hidden`` as a tuple of ints if it is 1..MAX_LAYERS widths in 1..MAX_WIDTH; ``ValueError`` naming ``where`` if not."""
     if (
         not isinstance(hidden, (list, tuple))
         or not 1 <= len(hidden) <= MAX_LAYERS
         or not all(_is_int(h) and 1 <= h <= MAX_WIDTH for h in hidden)
     ):
         raise ValueError(f"{where}: hidden must be 1 to {MAX_LAYERS} integer widths in 1..{MAX_WIDTH}, got {hidden!r}")
+    return tuple(int(h) for h in hidden)
 
 
-def check_buffer_size(size: Any, where: str) -> None:
-    """``ValueError`` naming ``where`` unless ``size`` is an integer in 1..MAX_BUFFER_SIZE."""
+def check_buffer_size(size: Any, where: str) -> int:
+    """``size`` as an int if it is an integer in 1..MAX_BUFFER_SIZE; ``ValueError`` naming ``where`` if not."""
     if not _is_int(size) or not 1 <= size <= MAX_BUFFER_SIZE:
         raise ValueError(f"{where}: buffer_size must be an integer in 1..{MAX_BUFFER_SIZE}, got {size!r}")
+    return int(size)
 
 
 def validate_meta(meta: dict[str, Any], source: str) -> None:

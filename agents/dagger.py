@@ -39,7 +39,7 @@ from agents.multi_dog import SharedActorPolicy
 from agents.rl.networks import ActorPolicy
 from agents.seeding import check_training_seed
 from shepherd_phys.builtin import BUILTIN_POLICIES, builtin_policy
-from shepherd_phys.config import check_int
+from shepherd_phys.config import check_dataclass_fields
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.policies import Policy
 from shepherd_phys.rollout import Episode, run_episode
@@ -67,16 +67,20 @@ class DAggerConfig:
     """The training seed the rollout and validation seeds follow."""
 
     def __post_init__(self) -> None:
-        for name in ("rounds", "episodes", "mc_episodes", "rollout_seed", "mc_seed", "seed"):
-            check_int(f"DAggerConfig.{name}", getattr(self, name), 1 if name in ("episodes", "mc_episodes") else 0)
+        if not isinstance(self.bc, BCConfig):
+            raise ValueError(f"DAggerConfig.bc must be a BCConfig, got {self.bc!r}")
+        check_dataclass_fields(
+            self,
+            "DAggerConfig",
+            ints={"rounds": 0, "episodes": 1, "mc_episodes": 1, "rollout_seed": 0, "mc_seed": 0, "seed": 0},
+            checked_by_caller=("bc",),
+        )
         if self.rounds * self.episodes > SEEDS_PER_TRAINING_SEED or self.mc_episodes > SEEDS_PER_TRAINING_SEED:
             raise ValueError(
                 f"DAggerConfig: rounds x episodes ({self.rounds * self.episodes}) and mc_episodes "
                 f"({self.mc_episodes}) must each be at most {SEEDS_PER_TRAINING_SEED}, so training seeds' episodes "
                 "do not overlap"
             )
-        if not isinstance(self.bc, BCConfig):
-            raise ValueError(f"DAggerConfig.bc must be a BCConfig, got {self.bc!r}")
 
     @property
     def first_rollout_seed(self) -> int:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-import sys
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -341,9 +341,12 @@ def check_real(
     name: str, value: Any, lower: float | None = None, upper: float | None = None, strict: bool = False
 ) -> float:
     """``value`` as a finite float in the given range; booleans, strings, None and numbers too large
-    for a float (an integer of 400 digits, checked before converting) are refused."""
+    for a float (an integer of 400 digits) are refused."""
     ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-    number = float(value) if ok and abs(value) <= sys.float_info.max else math.nan
+    try:
+        number = float(value) if ok else math.nan
+    except OverflowError:  # an integer (or fraction) beyond a float
+        number = math.nan
     ok = ok and math.isfinite(number)
     ok = ok and (lower is None or (number > lower if strict else number >= lower))
     ok = ok and (upper is None or number <= upper)
@@ -356,6 +359,48 @@ def check_real(
             bounds = "" if upper is None else f" and <= {upper:g}"
         raise ValueError(f"{name} must be finite{bounds} (a real number), got {_shown(value)}")
     return number
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """``value`` as a bool: True or False (numpy's too); 1, "yes" and None are refused."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {_shown(value)}")
+    return bool(value)
+
+
+def check_dataclass_fields(
+    obj: Any,
+    prefix: str,
+    ints: Mapping[str, int | tuple[int, int]],
+    reals: Mapping[str, tuple[float | None, float | None, bool]] | None = None,
+    checked_by_caller: Iterable[str] = (),
+) -> None:
+    """Check every field of the dataclass ``obj`` and store it back as a plain int, float or bool.
+
+    ``ints`` gives an int field's lower bound, or (lower, upper); an ``int | None`` field may be None.
+    ``reals`` gives a float field's (lower, upper, lower is strict); a ``bool`` field must be a bool.
+    Why store: a numpy scalar passes the checks but not a checkpoint's JSON, which would fail only
+    after training. ``checked_by_caller`` names the fields the caller checks itself; any other field
+    is a bug (``TypeError``), so a field added without a check cannot reach a user. Messages name
+    the field as ``prefix.field``.
+    """
+    skip = set(checked_by_caller)
+    for f in dataclasses.fields(obj):
+        name, value = f"{prefix}.{f.name}", getattr(obj, f.name)
+        if f.name in skip:
+            continue
+        if f.name in ints:
+            bounds = ints[f.name]
+            lower, upper = bounds if isinstance(bounds, tuple) else (bounds, MAX_INTEGER)
+            if not (value is None and f.type == "int | None"):
+                value = check_int(name, value, lower, upper)
+        elif reals and f.name in reals:
+            value = check_real(name, value, *reals[f.name])
+        elif f.type == "bool":
+            value = check_bool(name, value)
+        else:
+            raise TypeError(f"no check for config field {name}")
+        object.__setattr__(obj, f.name, value)
 
 
 def _point(name: str, value: Any) -> Point:
@@ -406,9 +451,7 @@ def _check_fields(params: Any, group: str) -> None:
             lower, upper, strict = _RANGES[f.name]
             value = check_real(name, value, lower, upper, strict)
         elif f.type == "bool":
-            if not isinstance(value, (bool, np.bool_)):
-                raise ValueError(f"{name} must be True or False, got {_shown(value)}")
-            value = bool(value)
+            value = check_bool(name, value)
         elif f.name == "target":
             value = _point(name, value)
         elif f.name == "start_area":

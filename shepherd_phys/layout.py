@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shepherd_phys.config import check_int
+
 TABLE_II = ("dog_to_gcm", "dog_to_furthest", "gcm_to_target")
 """The paper's three 2-vectors, in observation order."""
 
@@ -33,8 +35,7 @@ class ObservationLayout:
     n_dogs: int = 1
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n_dogs, int) or isinstance(self.n_dogs, bool) or self.n_dogs < 1:
-            raise ValueError(f"n_dogs must be an integer >= 1, got {self.n_dogs!r}")
+        object.__setattr__(self, "n_dogs", check_int("n_dogs", self.n_dogs, 1))
 
     @property
     def width(self) -> int:

@@ -12,6 +12,7 @@ import re
 import shutil
 import subprocess
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -31,7 +32,7 @@ from agents.rl.ddpg import DDPG, DDPGConfig
 from agents.rl.networks import Actor
 from agents.rl.replay import MAX_ABS_REWARD
 from shepherd_cli.main import main
-from shepherd_phys.config import MAX_INTEGER, MAX_PADDOCK_SIZE, make_config
+from shepherd_phys.config import MAX_INTEGER, MAX_PADDOCK_SIZE, check_dataclass_fields, check_real, make_config
 from shepherd_phys.fileio import (
     MAX_JSON_DEPTH,
     atomic_path,
@@ -125,36 +126,106 @@ def test_integer_fields_stop_at_the_stated_limit(value: int) -> None:
     assert make_config(max_steps=MAX_INTEGER).task.max_steps == MAX_INTEGER
 
 
-def _learning_configs():
-    from agents.bc import BCConfig
+def _learning_configs() -> dict[str, type]:
     from agents.dagger import DAggerConfig
-    from agents.rl.ddpg import DDPGConfig
+    from agents.evaluation.rows import ReproduceConfig
+    from agents.rl.es import ESConfig
 
-    return {"BCConfig": BCConfig, "DDPGConfig": DDPGConfig, "DAggerConfig": DAggerConfig}
+    return {
+        "BCConfig": BCConfig,
+        "DDPGConfig": DDPGConfig,
+        "DAggerConfig": DAggerConfig,
+        "ESConfig": ESConfig,
+        "ALIRLConfig": ALIRLConfig,
+        "ReproduceConfig": ReproduceConfig,
+    }
 
 
-LEARNING_INTEGERS = {
-    "BCConfig": ("epochs", "batch_size", "patience", "seed"),
-    "DDPGConfig": ("total_steps", "batch_size", "seed"),
-    "DAggerConfig": ("rounds", "episodes", "mc_episodes", "seed", "mc_seed"),
-}
-LEARNING_REALS = {
-    "BCConfig": ("lr", "momentum", "obs_scale", "weight_decay", "val_fraction"),
-    "DDPGConfig": ("actor_lr", "gamma", "tau", "noise_std"),
-}
+def _fields_of(kinds: tuple[str, ...]) -> list[tuple[str, str, str]]:
+    """(config, field, type) for every field of every learning config whose declared type is in ``kinds``."""
+    configs = _learning_configs().items()
+    return [(name, f.name, f.type) for name, cls in configs for f in dataclasses.fields(cls) if f.type in kinds]
+
+
+INTEGERS = ("int", "int | None")
 NOT_A_NUMBER = [HUGE, -HUGE, float("nan"), float("inf"), True, "1", None]
+NOT_A_BOOL = [1, 0, "yes", "false", None, 1.0]
 
 
 @pytest.mark.parametrize(
     ("config", "field", "value"),
     [
-        *((c, f, v) for c, fields in LEARNING_INTEGERS.items() for f in fields for v in [*NOT_A_NUMBER, 2.5]),
-        *((c, f, v) for c, fields in LEARNING_REALS.items() for f in fields for v in NOT_A_NUMBER),
+        *(
+            (c, f, v)
+            for c, f, kind in _fields_of(INTEGERS)
+            for v in [*NOT_A_NUMBER, 2.5, -1]
+            if v is not None or kind == "int"  # None means "the default budget" where a field may be None
+        ),
+        *((c, f, v) for c, f, _ in _fields_of(("float",)) for v in NOT_A_NUMBER),
+        *((c, f, v) for c, f, _ in _fields_of(("bool",)) for v in NOT_A_BOOL),
     ],
 )
-def test_learning_configs_refuse_every_bad_number_naming_the_field(config: str, field: str, value) -> None:
+def test_learning_configs_refuse_every_bad_value_naming_the_field(config: str, field: str, value) -> None:
+    """Every number and flag of every learning config, found by its declared type, so a new field
+    is covered as soon as it exists."""
     with pytest.raises(ValueError, match=rf"{config}[.:] ?{field} must"):
         _learning_configs()[config](**{field: value})
+
+
+@pytest.mark.parametrize(
+    "config", ["BCConfig", "DDPGConfig", "DAggerConfig", "ESConfig", "ALIRLConfig", "ReproduceConfig"]
+)
+def test_numpy_scalars_are_stored_as_python_numbers_so_the_config_saves(config: str) -> None:
+    """A numpy int, float or bool passes the checks; stored as given it would fail the checkpoint's
+    JSON only after training, so the config keeps the plain Python value."""
+    cls = _learning_configs()[config]
+    numpy_type = {"int": np.int64, "float": np.float32, "bool": np.bool_}
+    default = cls()
+    given = {
+        f.name: numpy_type[f.type](getattr(default, f.name)) for f in dataclasses.fields(cls) if f.type in numpy_type
+    }
+    made = cls(**given)
+    for name, value in given.items():
+        assert type(getattr(made, name)) is type(value.item()), name
+        assert getattr(made, name) == value.item()
+    json.dumps(dataclasses.asdict(made))  # would raise on a numpy scalar
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"bc": None}, "ALIRLConfig.bc must be of type BCConfig"),
+        ({"ddpg": {"seed": 1}}, "ALIRLConfig.ddpg must be of type DDPGConfig"),
+        ({"es": 3}, "ALIRLConfig.es must be of type ESConfig"),
+        ({"gamma": 1.0}, "ALIRLConfig.gamma must be < 1"),
+        ({"k": 1}, "ALIRLConfig.k must be an integer >= 2"),
+        ({"mc_episodes": 1_001}, "ALIRLConfig.mc_episodes must be an integer >= 1 and <= 1000"),
+    ],
+)
+def test_al_irl_config_refuses_what_would_fail_later(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=re.escape(message)):
+        ALIRLConfig(**kwargs)
+
+
+def test_a_config_field_without_a_check_is_a_bug_not_a_user_error() -> None:
+    @dataclasses.dataclass
+    class Config:
+        steps: int = 1
+        label: str = "x"
+
+        def __post_init__(self) -> None:
+            check_dataclass_fields(self, "Config", ints={"steps": 1})
+
+    with pytest.raises(TypeError, match="no check for config field Config.label"):
+        Config()
+
+
+def test_numpy_floats_are_checked_without_an_overflow_warning() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert check_real("x", np.float32(0.5), 0.0, 1.0) == 0.5
+        with pytest.raises(ValueError, match="x must be finite"):
+            check_real("x", np.float32("inf"))
 
 
 @pytest.mark.parametrize("size", [1e308, MAX_PADDOCK_SIZE * 1.01, float("inf")])

@@ -128,7 +128,7 @@ def test_failing_cell_is_recorded_and_the_sweep_carries_on(local_ray, tmp_path, 
         ({"job": "simulate", "seeds": [0], "grid": {"policy": ["nope"]}}, "unknown policy 'nope'"),
         ({"job": "simulate", "seeds": [0], "grid": {"n_sheep": [3]}, "fixed": {"n_sheep": 4}}, "both varied and fixed"),
         ({"job": "simulate", "seeds": [0], "grid": {"n_sheep": [3]}, "gird": {}}, "unknown spec keys"),
-        ({"job": "al_irl", "seeds": [0], "grid": {"k": [0]}}, "ALIRLConfig.k must be >= 1"),
+        ({"job": "al_irl", "seeds": [0], "grid": {"k": [0]}}, "ALIRLConfig.k must be an integer >= 2"),
         ({"job": "al_irl", "seeds": [0], "grid": {"bc.epoch": [1]}}, "unknown config field 'bc.epoch'"),
     ],
 )

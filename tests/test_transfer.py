@@ -121,7 +121,7 @@ def test_transfer_trains_in_its_world_once_and_tests_in_the_cells_world(tmp_path
         ({"demo_episodes": True}, "demo_episodes must be an integer >= 1"),
         ({"test_seed": -1}, "test_seed must be an integer >= 0"),
         ({"demo_seed": "0"}, "demo_seed must be an integer >= 0"),
-        ({"bc_epochs": -1}, "BCConfig.epochs must be an integer >= 1"),
+        ({"bc_epochs": -1}, "ReproduceConfig.bc_epochs must be an integer >= 1"),
         ({"al_irl.max_iterations": 0}, "max_iterations"),
         ({"n_sheep": 0}, "n_sheep"),
     ],

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from shepherd_phys.config import ShepherdConfig, make_config
+from shepherd_phys.config import ShepherdConfig, check_int, make_config
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.render import Renderer
 from shepherd_phys.rollout import Episode, EpisodeRecorder
@@ -86,9 +86,7 @@ class TeleopConfig:
 
     def __post_init__(self) -> None:
         for name, low in (("episodes", 1), ("seed", 0)):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < low:
-                raise ValueError(f"teleop {name} must be an integer >= {low}, got {value!r}")
+            object.__setattr__(self, name, check_int(f"teleop {name}", getattr(self, name), low))
         if not (isinstance(self.hz, (int, float)) and HZ_RANGE[0] <= self.hz <= HZ_RANGE[1]):
             raise ValueError(
                 f"teleop hz must be between {HZ_RANGE[0]:g} and {HZ_RANGE[1]:g} steps per second, got {self.hz!r}"

@@ -14,6 +14,7 @@ from typing import Any
 
 from agents.evaluation.metrics import DEFAULT_TEST_EPISODES, DEFAULT_TEST_SEED
 from agents.seeding import MAX_TRAINING_SEED
+from shepherd_phys.config import check_dataclass_fields
 
 STROMBOM_LABEL = "Strömbom heuristic"
 
@@ -101,12 +102,28 @@ class ReproduceConfig:
     ratio target is to it."""
 
     def __post_init__(self) -> None:
-        for name, low in (("seeds", 1), ("demo_episodes", 1), ("test_episodes", 1), ("demo_seed", 0), ("workers", 0)):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < low:
-                raise ValueError(f"ReproduceConfig.{name} must be an integer >= {low}, got {value!r}")
-        if self.seeds > MAX_TRAINING_SEED + 1:
-            raise ValueError(f"ReproduceConfig.seeds must be at most {MAX_TRAINING_SEED + 1}, got {self.seeds}")
+        overrides = ("al_irl", "al_irl_pure", "al_irl_es", "dagger", "world")
+        check_dataclass_fields(
+            self,
+            "ReproduceConfig",
+            ints={
+                "seeds": (1, MAX_TRAINING_SEED + 1),
+                "demo_episodes": 1,
+                "demo_seed": 0,
+                "test_episodes": 1,
+                "test_seed": 0,
+                "bc_epochs": 1,
+                "ddpg_steps": 1,
+                "workers": 0,
+            },
+            checked_by_caller=(*overrides, "rows"),
+        )
+        for name in overrides:
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"ReproduceConfig.{name} must be a dict of overrides, got {getattr(self, name)!r}")
+        if not isinstance(self.rows, (tuple, list)):
+            raise ValueError(f"ReproduceConfig.rows must be a tuple of row keys, got {self.rows!r}")
+        object.__setattr__(self, "rows", tuple(self.rows))
         unknown = [key for key in self.rows if key not in ROW]
         if unknown or not self.rows:
             raise ValueError(f"ReproduceConfig.rows: no row {unknown or '(none given)'}; rows: {', '.join(ROW)}")

@@ -86,7 +86,7 @@ from agents.rl.es import Episodes, ESConfig, EvolutionStrategy
 from agents.rl.networks import Actor, ActorPolicy, Critic
 from agents.rl.rewards import LinearFeatureReward, RewardFunction
 from agents.seeding import check_training_seed
-from shepherd_phys.config import check_real
+from shepherd_phys.config import check_dataclass_fields, check_real
 from shepherd_phys.fileio import write_json_atomic
 from shepherd_phys.layout import ObservationLayout
 from shepherd_phys.policies import RandomPolicy
@@ -200,12 +200,36 @@ class ALIRLConfig:
     """First seed of the Monte-Carlo rollouts (disjoint from demos 0.. and tests 5000..)."""
 
     def __post_init__(self) -> None:
-        for name in ("k", "max_iterations", "ddpg_steps", "mc_episodes"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"ALIRLConfig.{name} must be >= 1, got {getattr(self, name)}")
-        check_real("ALIRLConfig.selection_margin", self.selection_margin, lower=0.0)
-        check_real("ALIRLConfig.sigma_scale", self.sigma_scale, lower=0.0, strict=True)
-        check_background_radius(self.background_radius, "ALIRLConfig.background_radius")
+        check_dataclass_fields(
+            self,
+            "ALIRLConfig",
+            ints={
+                "k": 2,  # the RBF width heuristic needs two centres
+                "kmeans_n_init": 1,
+                "max_iterations": 1,
+                "ddpg_steps": 1,
+                "critic_warmup_steps": 0,
+                "snapshot_every": 0,
+                "mc_episodes": (1, 1_000),  # with_seed moves mc_seed by 1000 per training seed
+                "seed": 0,
+                "mc_seed": 0,
+            },
+            reals={
+                "sigma_scale": (0.0, None, True),
+                "gamma": (0.0, 1.0, True),
+                "epsilon": (0.0, None, False),
+                "selection_margin": (0.0, None, False),
+            },
+            checked_by_caller=("background_radius", "bc", "ddpg", "rl_step", "es"),
+        )
+        if self.gamma == 1.0:
+            raise ValueError("ALIRLConfig.gamma must be < 1: the absorbing goal's tail is gamma^(T+1) / (1 - gamma)")
+        object.__setattr__(
+            self, "background_radius", check_background_radius(self.background_radius, "ALIRLConfig.background_radius")
+        )
+        for name, kind in (("bc", BCConfig), ("ddpg", DDPGConfig), ("es", ESConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"ALIRLConfig.{name} must be of type {kind.__name__}, got {getattr(self, name)!r}")
         if self.background_radius > 0 and not self.normalised_features:
             raise ValueError("ALIRLConfig.background_radius needs normalised_features")
         if not self.background_feature and self.background_radius == 0:

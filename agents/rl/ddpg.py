@@ -48,7 +48,7 @@ from agents.rl.networks import OBS_SCALE, Actor, ActorPolicy, Critic, MLPKernel,
 from agents.rl.replay import ReplayMemory
 from agents.rl.rewards import EnvReward, RewardFunction
 from agents.seeding import check_training_seed
-from shepherd_phys.config import MAX_INTEGER, check_int, check_real
+from shepherd_phys.config import check_dataclass_fields, check_int, check_real
 
 PLAIN_DDPG: dict[str, Any] = {
     "n_envs": 1,
@@ -127,52 +127,39 @@ class DDPGConfig:
     """``torch.set_num_threads`` value (1: tiny networks gain nothing from more)."""
 
     def __post_init__(self) -> None:
-        check_hidden(self.hidden, "DDPGConfig")
-        if not isinstance(self.twin_critics, bool):
-            raise ValueError(f"DDPGConfig: twin_critics must be a bool, got {self.twin_critics!r}")
-        check_buffer_size(self.buffer_size, "DDPGConfig")
-        ints = {
-            "batch_size": 1,
-            "total_steps": 1,
-            "updates_per_step": 1,
-            "n_envs": 1,
-            "policy_delay": 1,
-            "n_step": 1,
-            "torch_threads": 1,
-            "learning_starts": 0,
-            "seed": 0,
-        }
-        for name, low in ints.items():
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= MAX_INTEGER:
-                raise ValueError(f"DDPGConfig: {name} must be an integer >= {low} (and <= 2**53), got {value!r}")
-        ranges = {
-            "obs_scale": (0, math.inf),
-            "actor_lr": (0, 1),
-            "critic_lr": (0, 1),
-            "tau": (0, 1),
-            "gamma": (0, 1),
-            "noise_std": (0, 10),
-            "epsilon_start": (0, 1),
-            "epsilon_decay": (0, 1),
-            "epsilon_min": (0, 1),
-            "pre_activation_weight": (0, 100),
-            "target_noise_std": (0, 10),
-            "target_noise_clip": (0, 10),
-        }
-        for name, (low, high) in ranges.items():
-            value = getattr(self, name)
-            positive = name in ("obs_scale", "actor_lr", "critic_lr", "tau")
-            if (
-                not isinstance(value, (int, float))
-                or isinstance(value, bool)
-                or not low <= value <= high  # before isfinite, which overflows on a 400-digit int
-                or not math.isfinite(value)
-                or (positive and value == 0)
-            ):
-                raise ValueError(
-                    f"DDPGConfig: {name} must be a number in {'(' if positive else '['}{low}, {high}], got {value!r}"
-                )
+        self.hidden = check_hidden(self.hidden, "DDPGConfig")
+        self.buffer_size = check_buffer_size(self.buffer_size, "DDPGConfig")
+        positive, unit, up_to_10 = (0.0, 1.0, True), (0.0, 1.0, False), (0.0, 10.0, False)
+        check_dataclass_fields(
+            self,
+            "DDPGConfig",
+            ints={
+                "batch_size": 1,
+                "total_steps": 1,
+                "updates_per_step": 1,
+                "n_envs": 1,
+                "policy_delay": 1,
+                "n_step": 1,
+                "torch_threads": 1,
+                "learning_starts": 0,
+                "seed": 0,
+            },
+            reals={
+                "obs_scale": (0.0, None, True),
+                "actor_lr": positive,
+                "critic_lr": positive,
+                "tau": positive,
+                "gamma": unit,
+                "noise_std": up_to_10,
+                "epsilon_start": unit,
+                "epsilon_decay": unit,
+                "epsilon_min": unit,
+                "pre_activation_weight": (0.0, 100.0, False),
+                "target_noise_std": up_to_10,
+                "target_noise_clip": up_to_10,
+            },
+            checked_by_caller=("hidden", "buffer_size"),
+        )
 
     @classmethod
     def paper(cls, **overrides: Any) -> DDPGConfig:

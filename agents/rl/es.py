@@ -28,7 +28,7 @@ import torch
 
 from agents.rl.networks import Actor
 from agents.seeding import check_training_seed
-from shepherd_phys.config import check_real
+from shepherd_phys.config import check_dataclass_fields
 from shepherd_phys.vector import ShepherdVectorEnv
 
 FAILED_STEPS = 1000.0
@@ -56,14 +56,12 @@ class ESConfig:
     validation (3000..), test (5000..) and Monte-Carlo (20000..) seeds."""
 
     def __post_init__(self) -> None:
-        for name in ("iterations", "pairs", "episodes", "snapshot_every"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"ESConfig.{name} must be an integer >= 1, got {value!r}")
-        check_real("ESConfig.sigma", self.sigma, lower=0.0, strict=True)
-        check_real("ESConfig.lr", self.lr, lower=0.0, strict=True)
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise ValueError(f"ESConfig.seed must be an integer >= 0, got {self.seed!r}")
+        check_dataclass_fields(
+            self,
+            "ESConfig",
+            ints={"iterations": 1, "pairs": 1, "episodes": 1, "snapshot_every": 1, "seed": 0},
+            reals={"sigma": (0.0, None, True), "lr": (0.0, None, True)},
+        )
 
     def with_seed(self, s: int) -> ESConfig:
         """This config for training seed ``s``: ``seed`` + 10_000 s (each training seed's episodes apart)."""

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from shepherd_phys.config import ShepherdConfig, make_config
+from shepherd_phys.config import ShepherdConfig, check_int, make_config
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.world import CONTACT_KINDS
 
@@ -275,8 +275,7 @@ def _transfer_plan(cell: CellFields, seed: int) -> tuple[str, ShepherdConfig, An
     if not isinstance(p["store"], str) or not p["store"]:
         raise ValueError(f"transfer store must be a folder name, got {p['store']!r}")
     for name, low in (("demo_episodes", 1), ("episodes", 1), ("demo_seed", 0), ("test_seed", 0)):
-        if not isinstance(p[name], int) or isinstance(p[name], bool) or p[name] < low:
-            raise ValueError(f"transfer {name} must be an integer >= {low}, got {p[name]!r}")
+        check_int(f"transfer {name}", p[name], low)
     top, nested = _nest(cell.learning, ("al_irl", "al_irl_es", "al_irl_pure"))
     budgets: dict[str, Any] = {**top, **nested}
     try:
