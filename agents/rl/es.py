@@ -8,9 +8,9 @@ from a good actor stays near it.
 
 One iteration: ``pairs`` antithetic pairs theta +- sigma eps and the centre theta, all played on the
 same ``episodes`` fresh seeds (common random numbers: the candidates differ by their weights, not
-by their start states) in one ``ShepherdVectorEnv`` (built once per search); each candidate's fitness is the mean of the
-objective over its episodes; centred ranks (invariant to the objective's scale); an Adam step of
-``lr`` along the estimated gradient.
+by their start states) in one ``ShepherdVectorEnv``, built once per search; each candidate's
+fitness is the mean of the objective over its episodes; centred ranks (invariant to the
+objective's scale); an Adam step of ``lr`` along the estimated gradient.
 
 ``Population`` plays P actors at once as stacked numpy weights, so one vector env step costs one
 batched matrix product per layer, not P torch calls.
