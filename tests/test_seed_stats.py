@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rliable import library
 
 from agents.evaluation import seed_stats
 
@@ -47,6 +48,15 @@ def test_performance_profile_is_the_fraction_of_runs_above_tau():
     profiles, cis = seed_stats.performance_profiles({"a": [0.5, 1.0, 1.5, 2.0]}, np.array([0.0, 0.75, 1.25, 3.0]))
     np.testing.assert_allclose(profiles["a"], [1.0, 0.75, 0.5, 0.0])
     assert cis["a"].shape == (2, 4)
+
+
+@pytest.mark.parametrize("runs", [1, 2, 5, 17])
+def test_fraction_above_is_rliables_score_distribution_to_the_bit(runs):
+    """The vectorised profile against rliable's own, on scores that sit on some taus exactly."""
+    rng = np.random.default_rng(runs)
+    taus = np.linspace(0.0, 1.25, 126)
+    scores = np.concatenate([rng.uniform(0.0, 1.4, runs - 1), taus[[40]]]).reshape(-1, 1)
+    np.testing.assert_array_equal(seed_stats.fraction_above(scores, taus), library.score_distributions(scores, taus))
 
 
 @pytest.mark.parametrize("bad", [[], [float("nan")], [1.0, float("inf")]])

@@ -97,13 +97,21 @@ def probability_of_improvement(x: Sequence[float], y: Sequence[float]) -> list[f
     return [float(point[0]), float(ci[0, 0]), float(ci[1, 0])]
 
 
+def fraction_above(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """The fraction of ``scores`` above each tau: rliable's ``score_distributions`` with one
+    comparison over all taus at once. rliable's is ``np.vectorize`` over taus, one ``np.mean``
+    each, which inside a 2,000-replication bootstrap was most of a report's time; the values are
+    the same to the bit (a count over the same number of runs), as the tests check."""
+    return (np.asarray(scores).reshape(-1, 1) > np.asarray(taus).reshape(1, -1)).mean(axis=0)
+
+
 def performance_profiles(
     scores: Mapping[str, Sequence[float]], taus: np.ndarray
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """For each row, the fraction of runs scoring above each tau, and its (2, len(taus)) 95 % CI."""
     profiles, cis = {}, {}
     for name, values in scores.items():
-        point, ci = _bootstrap(_scores(values), lambda s: library.score_distributions(s, taus))
+        point, ci = _bootstrap(_scores(values), lambda s: fraction_above(s, taus))
         profiles[name], cis[name] = point, ci
     return profiles, cis
 
