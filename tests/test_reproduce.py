@@ -189,22 +189,19 @@ def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_pa
         for s in range(QUICK.seeds):
             assert (checkpoint_dir(out, key, s) / "checkpoint.json").is_file()
             assert (out / "logs" / key / f"seed{s}" / "scalars.csv").stat().st_size > 0
-    # a second run trains nothing: every task's file matches its fingerprint
-    stamps = {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json")}
-    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
-    assert {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json")} == stamps
-    resumed = json.loads((out / "results.json").read_text())
-    assert resumed["rows"] == results["rows"] and results["resumed_tasks"] == 0
-    assert resumed["resumed_tasks"] == len(learned) * QUICK.seeds + 2  # so its wall time is not judged
-    assert _met(resumed, "reproduce within") is False
-    # a forged task file is not merged: it is rerun
+    # a second run trains only the task whose file was forged: every other file matches its fingerprint
     forged = out / "tasks" / "bc" / "seed0.json"
     data = json.loads(forged.read_text())
     data["test"]["mean_steps"] = 1.0
     data["fingerprint"] = "0" * 64
     forged.write_text(json.dumps(data))
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json") if p != forged}
     assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
-    again = json.loads((out / "results.json").read_text())
+    assert {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json") if p != forged} == stamps
+    resumed = json.loads((out / "results.json").read_text())
+    assert results["resumed_tasks"] == 0
+    assert resumed["resumed_tasks"] == len(learned) * QUICK.seeds + 2 - 1  # so its wall time is not judged
+    assert _met(resumed, "reproduce within") is False
     tests = lambda res: [[run["test"] for run in row["runs"]] for row in res["rows"]]  # noqa: E731
-    assert tests(again) == tests(results)  # retrained bit for bit (only its timing differs)
+    assert tests(resumed) == tests(results)  # the forged task retrained bit for bit (only its timing differs)
     assert json.loads(forged.read_text())["fingerprint"] != "0" * 64
