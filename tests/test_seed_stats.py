@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rliable import library
+from rliable import library, metrics
 
 from agents.evaluation import seed_stats
 
@@ -57,6 +57,17 @@ def test_fraction_above_is_rliables_score_distribution_to_the_bit(runs):
     taus = np.linspace(0.0, 1.25, 126)
     scores = np.concatenate([rng.uniform(0.0, 1.4, runs - 1), taus[[40]]]).reshape(-1, 1)
     np.testing.assert_array_equal(seed_stats.fraction_above(scores, taus), library.score_distributions(scores, taus))
+
+
+@pytest.mark.parametrize("runs", [1, 2, 3, 4, 5, 7, 17])
+def test_iqm_is_rliables_to_the_bit(runs):
+    """The bootstrap's IQM against rliable's, with ties, on (runs, 1) and flat layouts."""
+    rng = np.random.default_rng(runs)
+    scores = np.round(rng.normal(250.0, 30.0, runs), 1)
+    scores[: runs // 3] = scores[-1]
+    for layout in (scores.reshape(-1, 1), scores):
+        assert seed_stats.iqm(layout) == metrics.aggregate_iqm(layout)
+    assert seed_stats.iqm(np.array([1.0, 2.0, 3.0, 10.0])) == 2.5  # the middle two of four
 
 
 @pytest.mark.parametrize("bad", [[], [float("nan")], [1.0, float("inf")]])

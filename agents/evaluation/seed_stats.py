@@ -66,8 +66,19 @@ def _bootstrap(scores: np.ndarray | list[np.ndarray], func: Any) -> tuple[np.nda
 def aggregate(values: Sequence[float]) -> dict[str, list[float]]:
     """``{"mean": [point, low, high], "iqm": [point, low, high]}`` of per-run scores."""
     scores = _scores(values)
-    point, ci = _bootstrap(scores, lambda s: np.array([metrics.aggregate_mean(s), metrics.aggregate_iqm(s)]))
+    point, ci = _bootstrap(scores, lambda s: np.array([metrics.aggregate_mean(s), iqm(s)]))
     return {name: [float(point[i]), float(ci[0, i]), float(ci[1, i])] for i, name in enumerate(("mean", "iqm"))}
+
+
+def iqm(scores: np.ndarray) -> float:
+    """The interquartile mean of all ``scores``: rliable's ``aggregate_iqm`` (scipy's 25 % ``trim_mean``
+    over the flattened scores) without scipy's per-call argument handling, which inside a
+    2,000-replication bootstrap was most of a report's time; the same partition and mean, so the
+    same value to the bit, as the tests check."""
+    flat = np.asarray(scores).ravel()
+    low = int(0.25 * flat.size)
+    high = flat.size - low
+    return float(np.mean(np.partition(flat, (low, high - 1))[low:high]))
 
 
 def row_statistics(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
