@@ -70,6 +70,16 @@ def test_iqm_is_rliables_to_the_bit(runs):
     assert seed_stats.iqm(np.array([1.0, 2.0, 3.0, 10.0])) == 2.5  # the middle two of four
 
 
+@pytest.mark.parametrize(("nx", "ny"), [(1, 1), (1, 5), (5, 1), (2, 3), (5, 5), (17, 6)])
+def test_improvement_probability_is_rliables_to_the_bit(nx, ny):
+    """The bootstrap's probability of improvement against rliable's Mann-Whitney one, with ties
+    within and across the rows, and for a row against itself (rliable's 0.5 branch)."""
+    rng = np.random.default_rng(10 * nx + ny)
+    x, y = rng.integers(0, 4, nx).astype(float).reshape(-1, 1), rng.integers(0, 4, ny).astype(float).reshape(-1, 1)
+    for a, b in ((x, y), (y, x), (x, x)):
+        assert seed_stats.improvement_probability(a, b) == metrics.probability_of_improvement(a, b)
+
+
 @pytest.mark.parametrize("bad", [[], [float("nan")], [1.0, float("inf")]])
 def test_scores_must_be_finite(bad):
     with pytest.raises(ValueError, match="finite"):

@@ -100,11 +100,21 @@ def speed(steps: Sequence[float], demonstrator_steps: float) -> np.ndarray:
     return demonstrator_steps / steps
 
 
+def improvement_probability(x: np.ndarray, y: np.ndarray) -> float:
+    """P(a run of X scores higher than a run of Y), ties counting half, over every pair of runs: rliable's
+    ``probability_of_improvement`` on one task (scipy's Mann-Whitney U / (runs_x · runs_y)) without
+    scipy's per-call handling, which inside a 2,000-replication bootstrap was most of a report's time.
+    The count of pairs is U itself, and every term is a multiple of 1/2, so the value is the same to the
+    bit, as the tests check."""
+    x, y = np.asarray(x).reshape(-1, 1), np.asarray(y).reshape(1, -1)
+    return float(((x > y).sum() + 0.5 * (x == y).sum()) / (x.size * y.size))
+
+
 def probability_of_improvement(x: Sequence[float], y: Sequence[float]) -> list[float]:
     """P(a run of X scores higher than a run of Y) (ties count half), with a 95 % bootstrap CI:
     ``[point, low, high]``. X and Y are per-run scores (higher is better); either may have one run
     (a deterministic row such as the demonstrator)."""
-    point, ci = _bootstrap([_scores(x), _scores(y)], lambda a, b: np.array([metrics.probability_of_improvement(a, b)]))
+    point, ci = _bootstrap([_scores(x), _scores(y)], lambda a, b: np.array([improvement_probability(a, b)]))
     return [float(point[0]), float(ci[0, 0]), float(ci[1, 0])]
 
 
