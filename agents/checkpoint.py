@@ -31,7 +31,6 @@ plain names that stay inside the directory; tensors must be finite, on save and 
 from __future__ import annotations
 
 import io
-import numbers
 import pickle
 import re
 import shutil
@@ -44,7 +43,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from shepherd_phys.config import ShepherdConfig, check_real
+from shepherd_phys.config import ShepherdConfig, check_real, is_int
 from shepherd_phys.fileio import (
     MAX_NPZ_BYTES,
     NO_ROOM,
@@ -88,16 +87,12 @@ def check_kind(kind: Any) -> str:
     return kind
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
-
-
 def check_hidden(hidden: Any, where: str) -> tuple[int, ...]:
     """``hidden`` as a tuple of ints if it is 1..MAX_LAYERS widths in 1..MAX_WIDTH; ``ValueError`` naming ``where`` if not."""
     if (
         not isinstance(hidden, (list, tuple))
         or not 1 <= len(hidden) <= MAX_LAYERS
-        or not all(_is_int(h) and 1 <= h <= MAX_WIDTH for h in hidden)
+        or not all(is_int(h) and 1 <= h <= MAX_WIDTH for h in hidden)
     ):
         raise ValueError(f"{where}: hidden must be 1 to {MAX_LAYERS} integer widths in 1..{MAX_WIDTH}, got {hidden!r}")
     return tuple(int(h) for h in hidden)
@@ -105,7 +100,7 @@ def check_hidden(hidden: Any, where: str) -> tuple[int, ...]:
 
 def check_buffer_size(size: Any, where: str) -> int:
     """``size`` as an int if it is an integer in 1..MAX_BUFFER_SIZE; ``ValueError`` naming ``where`` if not."""
-    if not _is_int(size) or not 1 <= size <= MAX_BUFFER_SIZE:
+    if not is_int(size) or not 1 <= size <= MAX_BUFFER_SIZE:
         raise ValueError(f"{where}: buffer_size must be an integer in 1..{MAX_BUFFER_SIZE}, got {size!r}")
     return int(size)
 
@@ -124,7 +119,7 @@ def validate_meta(meta: dict[str, Any], source: str) -> None:
         )
     network = meta["network"]
     for key in ("obs_dim", "act_dim"):
-        if not _is_int(network.get(key)) or not 1 <= network[key] <= MAX_DIM:
+        if not is_int(network.get(key)) or not 1 <= network[key] <= MAX_DIM:
             raise ValueError(f"{source}: network.{key} must be an integer in 1..{MAX_DIM}, got {network.get(key)!r}")
     check_real(f"{source}: network.obs_scale", network.get("obs_scale"), lower=0.0, strict=True)
     config = meta.get("config") if isinstance(meta.get("config"), dict) else {}

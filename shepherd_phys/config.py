@@ -315,13 +315,14 @@ MAX_PADDOCK_SIZE = 1500.0
 (``start_cells``) then stays within a few million cells."""
 
 
-def _is_int(value: Any) -> bool:
+def is_int(value: Any) -> bool:
+    """Whether ``value`` is an integer (Python's or numpy's), not a bool."""
     return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
 
 
 def _shown(value: Any) -> str:
     """``repr(value)`` for an error message, or what it is if it holds an integer too long to print."""
-    if _is_int(value) and int(value).bit_length() > 64:
+    if is_int(value) and int(value).bit_length() > 64:
         return f"an integer of about {int(int(value).bit_length() * math.log10(2)) + 1} digits"
     try:
         return repr(value)
@@ -331,7 +332,7 @@ def _shown(value: Any) -> str:
 
 def check_int(name: str, value: Any, lower: int, upper: int = MAX_INTEGER) -> int:
     """``value`` as an int in ``lower..upper``; booleans, floats and integers past ``MAX_INTEGER`` are refused."""
-    if not _is_int(value) or not lower <= value <= upper:
+    if not is_int(value) or not lower <= value <= upper:
         high = " (and <= 2**53)" if upper == MAX_INTEGER else f" and <= {upper}"
         raise ValueError(f"{name} must be an integer >= {lower}{high}, got {_shown(value)}")
     return int(value)
@@ -374,6 +375,7 @@ def check_dataclass_fields(
     ints: Mapping[str, int | tuple[int, int]],
     reals: Mapping[str, tuple[float | None, float | None, bool]] | None = None,
     checked_by_caller: Iterable[str] = (),
+    names: Mapping[str, str] | None = None,
 ) -> None:
     """Check every field of the dataclass ``obj`` and store it back as a plain int, float or bool.
 
@@ -382,11 +384,11 @@ def check_dataclass_fields(
     Why store: a numpy scalar passes the checks but not a checkpoint's JSON, which would fail only
     after training. ``checked_by_caller`` names the fields the caller checks itself; any other field
     is a bug (``TypeError``), so a field added without a check cannot reach a user. Messages name
-    the field as ``prefix.field``.
+    the field as ``prefix.field``, or as ``names[field]`` where given.
     """
     skip = set(checked_by_caller)
     for f in dataclasses.fields(obj):
-        name, value = f"{prefix}.{f.name}", getattr(obj, f.name)
+        name, value = (names or {}).get(f.name, f"{prefix}.{f.name}"), getattr(obj, f.name)
         if f.name in skip:
             continue
         if f.name in ints:
@@ -399,7 +401,7 @@ def check_dataclass_fields(
         elif f.type == "bool":
             value = check_bool(name, value)
         else:
-            raise TypeError(f"no check for config field {name}")
+            raise TypeError(f"no check for config field {prefix}.{f.name}")
         object.__setattr__(obj, f.name, value)
 
 
@@ -439,33 +441,30 @@ _INT_LOWER = {
 }
 
 
+_SHAPED = ("target", "start_area", "obstacles")
+"""The env config's fields that are not numbers: checked by ``_check_fields`` itself."""
+
+
 def _check_fields(params: Any, group: str) -> None:
-    """Check (and normalise: ints given for floats become floats) every field of a group."""
-    for f in dataclasses.fields(params):
-        name, value = _FIELD_NAME.get((group, f.name), f.name), getattr(params, f.name)
-        if f.name in _INT_LOWER:
-            if value is None and f.type == "int | None":
-                continue
-            value = check_int(name, value, _INT_LOWER[f.name])
-        elif f.name in _RANGES:
-            lower, upper, strict = _RANGES[f.name]
-            value = check_real(name, value, lower, upper, strict)
-        elif f.type == "bool":
-            value = check_bool(name, value)
-        elif f.name == "target":
+    """Check (and normalise: ints given for floats become floats) every field of a group, each
+    named in messages as ``sweep`` and ``--set`` name it."""
+    fields = [f.name for f in dataclasses.fields(params)]
+    names = {leaf: _FIELD_NAME.get((group, leaf), leaf) for leaf in fields}
+    check_dataclass_fields(params, group, _INT_LOWER, _RANGES, checked_by_caller=_SHAPED, names=names)
+    for leaf in (f for f in fields if f in _SHAPED):
+        name, value = names[leaf], getattr(params, leaf)
+        if leaf == "target":
             value = _point(name, value)
-        elif f.name == "start_area":
+        elif leaf == "start_area":
             if value is not None:
                 if not isinstance(value, (tuple, list)) or len(value) != 4:
                     raise ValueError(f"start_area must be (xmin, ymin, xmax, ymax) or None, got {_shown(value)}")
                 value = tuple(check_real(name, v) for v in value)
-        elif f.name == "obstacles":
+        else:
             if not isinstance(value, (tuple, list)) or not all(isinstance(o, (Segment, Polygon)) for o in value):
                 raise ValueError(f"obstacles must be a tuple of Segment and Polygon objects, got {_shown(value)}")
             value = tuple(value)
-        else:  # a field added without a check is a bug, not a user error
-            raise TypeError(f"no check for config field {group}.{f.name}")
-        object.__setattr__(params, f.name, value)
+        object.__setattr__(params, leaf, value)
 
 
 def _inside(name: str, point: Point, size: float) -> None:
