@@ -478,7 +478,7 @@ def evaluate(args: argparse.Namespace) -> int:
 
 def reproduce(args: argparse.Namespace) -> int:
     """``shepherd-phys reproduce [--out renders/reproduce] [--quick] [--seeds K] [--rows ROW ...] [--workers N]
-    [--address HEAD:PORT] [--demos SOURCE] [--preset open|gate] [--set FIELD=VALUE ...]``: every row learns and is tested
+    [--address HEAD:PORT] [--demos SOURCE | --demo-episodes N] [--preset open|gate] [--set FIELD=VALUE ...]``: every row learns and is tested
     in the world of the demonstrations, recorded with the ``--set`` settings (or checked against them)."""
     import dataclasses
 
@@ -490,12 +490,15 @@ def reproduce(args: argparse.Namespace) -> int:
     from shepherd_phys.settings import world_config
 
     out = Path(args.out)
+    if args.demos and args.demo_episodes is not None:
+        raise ValueError("--demo-episodes records demonstrations; with --demos they are given: use one of the two")
     settings = world_settings(args)
     cfg = QUICK if args.quick else ReproduceConfig()
+    given = (("seeds", args.seeds), ("workers", args.workers), ("demo_episodes", args.demo_episodes))
     cfg = dataclasses.replace(
         cfg,
         world=settings,
-        **{k: v for k, v in (("seeds", args.seeds), ("workers", args.workers)) if v is not None},
+        **{k: v for k, v in given if v is not None},
         **({"rows": tuple(args.rows)} if args.rows else {}),
     )
     for key in LEARNED:  # before any task runs, not when the first checkpoint is saved
@@ -508,6 +511,7 @@ def reproduce(args: argparse.Namespace) -> int:
             *(["--quick"] if args.quick else []),
             *([f"--seeds {args.seeds}"] if args.seeds else []),
             *([f"--preset {args.preset}"] if args.preset else []),
+            *([f"--demo-episodes {args.demo_episodes}"] if args.demo_episodes else []),
             *([f"--rows {' '.join(args.rows)}"] if args.rows else []),
             *([f"--demos {args.demos}"] if args.demos else []),
             *(f"--set {shlex.quote(item)}" for item in args.set),

@@ -268,6 +268,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--demos", default=None, help="use these demonstrations, .npz or minari:DATASET_ID (e.g. human ones)"
     )
+    p.add_argument(
+        "--demo-episodes",
+        type=count,
+        default=None,
+        metavar="N",
+        help="record N demonstration episodes (default 20, the paper's; --quick: 3); not with --demos",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     _add_set_arg(p, "the world the demonstrations are recorded in (with --demos: must be theirs)")
     p.set_defaults(handler="shepherd_cli.commands:reproduce", out_kind="folder")

@@ -37,6 +37,7 @@ COUNTS = [
     ["train", "al-irl", "--demos", "d.npz", "--out", "ck", "--iterations"],
     ["train", "al-irl", "--demos", "d.npz", "--out", "ck", "--mc-episodes"],
     ["teleop", "--out", "h.npz", "--episodes"],
+    ["reproduce", "--demo-episodes"],
 ]
 
 

@@ -93,16 +93,27 @@ def test_dagger_is_a_row_only_when_asked_and_refuses_a_persons_demonstrations(tm
 def test_a_quick_gate_run_with_dagger_reports_its_success_target(tmp_path, capsys) -> None:
     import json
 
+    from agents.data.demonstrations import Demonstrations
+
     out = tmp_path / "r"
-    assert (
-        main(["reproduce", "--quick", "--rows", "dagger", "--preset", "gate", "--out", str(out), "--no-progress"]) == 0
-    )
+    args = ["reproduce", "--quick", "--rows", "dagger", "--preset", "gate", "--demo-episodes", "2"]
+    assert main([*args, "--out", str(out), "--no-progress"]) == 0
+    assert Demonstrations.load(out / "demos.npz").n_episodes == 2  # --demo-episodes, not QUICK's 3
     results = json.loads((out / "results.json").read_text())
     assert [row["key"] for row in results["rows"]] == ["demonstrator", "dagger"]
     run = results["rows"][1]["runs"][0]
     assert run["training"]["chosen"] in (0, 1) and len(run["training"]["rounds"]) == 2  # QUICK: one round
     claims = [claim for claim, _, _ in bar_checks(results)]
     assert f"DAgger: IQM success ≥ {100 * GATE_TARGETS['learned_success']:.0f} %" in claims
+
+
+def test_demo_episodes_and_given_demonstrations_are_refused_together_in_one_line(tmp_path, capsys) -> None:
+    (tmp_path / "d.npz").write_bytes(b"")
+    args = ["reproduce", "--quick", "--demos", str(tmp_path / "d.npz"), "--demo-episodes", "4", "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--demo-episodes" in err and "--demos" in err
+    assert not (tmp_path / "r").exists()
 
 
 def test_the_es_hybrid_is_opt_in_and_judged_on_its_own_row() -> None:
