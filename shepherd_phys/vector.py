@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from shepherd_phys.config import ShepherdConfig
+from shepherd_phys.config import ShepherdConfig, check_int
 from shepherd_phys.env import (
     ShepherdEnv,
     check_action,
@@ -33,6 +33,10 @@ from shepherd_phys.strombom import Neighbours, as_complex, as_xy
 from shepherd_phys.world import CONTACT_KINDS, World, outside_paddock
 
 _KINDS = tuple(CONTACT_KINDS.values())
+MAX_ENVS = 4096
+"""Most paddocks one batched env holds. A default paddock costs about 350 KiB (measured over 1,000),
+so 4,096 are about 1.4 GiB: a config that asks for millions is refused by name here and in the
+configs that size a batched env, not by the memory allocator halfway through."""
 
 
 class _Spaces:
@@ -104,8 +108,7 @@ class ShepherdVectorEnv(VectorEnv):
         preset: str | None = None,
         **overrides: Any,
     ) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        num_envs = check_int("num_envs", num_envs, 1, MAX_ENVS)
         first = ShepherdEnv(config, render_mode=render_mode, preset=preset, **overrides)
         # Each sub-env resets itself (start state, fresh pymunk world, its generator); the
         # batch then steps their worlds with its own arrays (the sub-envs' own state goes stale).

@@ -605,3 +605,18 @@ def test_a_network_of_another_size_is_refused_naming_its_checkpoint(tmp_path) ->
         ValueError, match=r"checkpoint\.json: its network takes 6 .* gives 2 .* demonstrations d2\.npz has 16 and 4"
     ):
         ck.check_sizes(16, 4, "demonstrations d2.npz")
+
+
+def test_configs_that_ask_for_more_paddocks_than_a_batched_env_holds_are_refused_by_name():
+    """Millions of paddocks would fail on memory halfway through; they are refused when configured."""
+    from agents.rl.es import ESConfig
+    from shepherd_phys.vector import MAX_ENVS, ShepherdVectorEnv
+
+    with pytest.raises(ValueError, match=rf"DDPGConfig\.n_envs must be an integer >= 1 and <= {MAX_ENVS}"):
+        DDPGConfig(n_envs=MAX_ENVS + 1)
+    with pytest.raises(ValueError, match=rf"ESConfig: .* = {17 * 1000} paddocks played at once, more than {MAX_ENVS}"):
+        ESConfig(pairs=8, episodes=1000)
+    with pytest.raises(ValueError, match=rf"num_envs must be an integer >= 1 and <= {MAX_ENVS}, got 10000000"):
+        ShepherdVectorEnv(10_000_000)
+    assert ESConfig(pairs=1, episodes=MAX_ENVS // 3).episodes == MAX_ENVS // 3  # 3 * 1365 paddocks: accepted
+    assert ShepherdVectorEnv(np.int64(2)).num_envs == 2  # a numpy integer is a count too

@@ -49,6 +49,7 @@ from agents.rl.replay import ReplayMemory
 from agents.rl.rewards import EnvReward, RewardFunction
 from agents.seeding import check_training_seed
 from shepherd_phys.config import check_dataclass_fields, check_int, check_real
+from shepherd_phys.vector import MAX_ENVS, ShepherdVectorEnv
 
 PLAIN_DDPG: dict[str, Any] = {
     "n_envs": 1,
@@ -137,7 +138,7 @@ class DDPGConfig:
                 "batch_size": 1,
                 "total_steps": 1,
                 "updates_per_step": 1,
-                "n_envs": 1,
+                "n_envs": (1, MAX_ENVS),
                 "policy_delay": 1,
                 "n_step": 1,
                 "torch_threads": 1,
@@ -346,8 +347,6 @@ class DDPG:
         if cfg.n_envs > 1:
             if env_fn is not None:
                 raise ValueError("DDPGConfig: n_envs > 1 collects from ShepherdVectorEnv(env_config), not from env_fn")
-            from shepherd_phys.vector import ShepherdVectorEnv
-
             self.env = ShepherdVectorEnv(cfg.n_envs, config=env_config)
             self._batch_env: _OneEnv | _Paddocks = _Paddocks(self.env)
             obs_space, action_space = self.env.single_observation_space, self.env.single_action_space

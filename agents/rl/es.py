@@ -29,7 +29,7 @@ import torch
 from agents.rl.networks import Actor
 from agents.seeding import check_training_seed
 from shepherd_phys.config import check_dataclass_fields
-from shepherd_phys.vector import ShepherdVectorEnv
+from shepherd_phys.vector import MAX_ENVS, ShepherdVectorEnv
 
 FAILED_STEPS = 1000.0
 """The steps recorded for an episode that does not arrive (the default step limit)."""
@@ -62,6 +62,11 @@ class ESConfig:
             ints={"iterations": 1, "pairs": 1, "episodes": 1, "snapshot_every": 1, "seed": 0},
             reals={"sigma": (0.0, None, True), "lr": (0.0, None, True)},
         )
+        paddocks = (2 * self.pairs + 1) * self.episodes
+        if paddocks > MAX_ENVS:
+            raise ValueError(
+                f"ESConfig: (2 * pairs + 1) * episodes = {paddocks} paddocks played at once, more than {MAX_ENVS}"
+            )
 
     def with_seed(self, s: int) -> ESConfig:
         """This config for training seed ``s``: ``seed`` + 10_000 s (each training seed's episodes apart)."""
