@@ -11,7 +11,7 @@ import pytest
 
 from agents.evaluation import seed_stats
 from agents.evaluation.report import PAPER_TABLE_III, bar_checks, render_report
-from agents.evaluation.rows import DEFAULT_ROWS, LEARNED, QUICK, ROWS, ReproduceConfig, checkpoint_dir, row_config
+from agents.evaluation.rows import DEFAULT_ROWS, LEARNED, ROWS, ReproduceConfig, checkpoint_dir, row_config
 
 
 @pytest.fixture(autouse=True)
@@ -165,7 +165,8 @@ def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_pa
 
     out = tmp_path / "run"
     learned = [key for key in LEARNED if key in DEFAULT_ROWS]  # a default run: no opt-in row
-    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
+    args = ["reproduce", "--quick", "--seeds", "1", "--out", str(out), "--no-progress"]  # 2 seeds: the gate run's test
+    assert main(args) == 0
     report = (out / "report.md").read_text(encoding="utf-8")
     results = json.loads((out / "results.json").read_text(encoding="utf-8"))
     linked = re.findall(r"\]\(([^)]+)\)", report)
@@ -182,13 +183,12 @@ def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_pa
     assert [row["key"] for row in results["rows"]] == list(DEFAULT_ROWS)
     for row in results["rows"]:
         assert (out / "videos" / f"{row['key']}.mp4").stat().st_size > 0
-        assert row["seeds"] == ([0] if row["exact"] else list(range(QUICK.seeds)))
+        assert row["seeds"] == [0]
         for run in row["runs"]:
             assert run["test"]["per_episode"]["seeds"] == [5000, 5001, 5002, 5003, 5004]
     for key in learned:
-        for s in range(QUICK.seeds):
-            assert (checkpoint_dir(out, key, s) / "checkpoint.json").is_file()
-            assert (out / "logs" / key / f"seed{s}" / "scalars.csv").stat().st_size > 0
+        assert (checkpoint_dir(out, key, 0) / "checkpoint.json").is_file()
+        assert (out / "logs" / key / "seed0" / "scalars.csv").stat().st_size > 0
     # a second run trains only the task whose file was forged: every other file matches its fingerprint
     forged = out / "tasks" / "bc" / "seed0.json"
     data = json.loads(forged.read_text())
@@ -196,11 +196,11 @@ def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_pa
     data["fingerprint"] = "0" * 64
     forged.write_text(json.dumps(data))
     stamps = {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json") if p != forged}
-    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
+    assert main(args) == 0
     assert {p: p.stat().st_mtime_ns for p in (out / "tasks").rglob("*.json") if p != forged} == stamps
     resumed = json.loads((out / "results.json").read_text())
     assert results["resumed_tasks"] == 0
-    assert resumed["resumed_tasks"] == len(learned) * QUICK.seeds + 2 - 1  # so its wall time is not judged
+    assert resumed["resumed_tasks"] == len(learned) + 2 - 1  # so its wall time is not judged
     assert _met(resumed, "reproduce within") is False
     tests = lambda res: [[run["test"] for run in row["runs"]] for row in res["rows"]]  # noqa: E731
     assert tests(resumed) == tests(results)  # the forged task retrained bit for bit (only its timing differs)

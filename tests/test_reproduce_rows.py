@@ -101,6 +101,7 @@ def test_a_quick_gate_run_with_dagger_reports_its_success_target(tmp_path, capsy
     assert Demonstrations.load(out / "demos.npz").n_episodes == 2  # --demo-episodes, not QUICK's 3
     results = json.loads((out / "results.json").read_text())
     assert [row["key"] for row in results["rows"]] == ["demonstrator", "dagger"]
+    assert results["rows"][1]["seeds"] == [0, 1]  # QUICK's two seeds: statistics with a spread, end to end
     run = results["rows"][1]["runs"][0]
     assert run["training"]["chosen"] in (0, 1) and len(run["training"]["rounds"]) == 2  # QUICK: one round
     claims = [claim for claim, _, _ in bar_checks(results)]
