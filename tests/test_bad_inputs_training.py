@@ -25,10 +25,13 @@ import torch
 import shepherd_phys  # noqa: F401 - registers ShepherdPhys-v0
 from agents.bc import BCConfig
 from agents.checkpoint import has_checkpoint, load_checkpoint, save_checkpoint
+from agents.dagger import DAggerConfig
 from agents.data.demonstrations import Demonstrations, record_demonstrations
+from agents.evaluation.rows import ReproduceConfig
 from agents.irl.al_irl import ALIRLConfig, _load_state, train_al_irl
 from agents.irl.features import MAX_BACKGROUND_RADIUS, RBFFeatureMap
 from agents.rl.ddpg import DDPG, DDPGConfig
+from agents.rl.es import ESConfig
 from agents.rl.networks import Actor
 from agents.rl.replay import MAX_ABS_REWARD
 from shepherd_cli.main import main
@@ -41,6 +44,7 @@ from shepherd_phys.fileio import (
     save_npz_atomic,
     write_json_atomic,
 )
+from shepherd_phys.vector import MAX_ENVS, ShepherdVectorEnv
 
 HUGE = 10**400
 """An integer too large for a float."""
@@ -127,10 +131,6 @@ def test_integer_fields_stop_at_the_stated_limit(value: int) -> None:
 
 
 def _learning_configs() -> dict[str, type]:
-    from agents.dagger import DAggerConfig
-    from agents.evaluation.rows import ReproduceConfig
-    from agents.rl.es import ESConfig
-
     return {
         "BCConfig": BCConfig,
         "DDPGConfig": DDPGConfig,
@@ -609,8 +609,6 @@ def test_a_network_of_another_size_is_refused_naming_its_checkpoint(tmp_path) ->
 
 def test_configs_that_ask_for_more_paddocks_than_a_batched_env_holds_are_refused_by_name():
     """Millions of paddocks would fail on memory halfway through; they are refused when configured."""
-    from agents.rl.es import ESConfig
-    from shepherd_phys.vector import MAX_ENVS, ShepherdVectorEnv
 
     with pytest.raises(ValueError, match=rf"DDPGConfig\.n_envs must be an integer >= 1 and <= {MAX_ENVS}"):
         DDPGConfig(n_envs=MAX_ENVS + 1)
