@@ -8,12 +8,22 @@ import shutil
 
 import numpy as np
 import pytest
+import torch
 
+import agents.irl.al_irl as al_irl
+import agents.registry as registry
 from agents.bc import BCConfig
 from agents.data.demonstrations import record_demonstrations
-from agents.irl.al_irl import AbsorbingGoalReward, ALIRLConfig, train_al_irl
+from agents.irl.al_irl import AbsorbingGoalReward, ALIRLConfig, _learn, _State, _stop_reason, noise_floor, train_al_irl
+from agents.irl.feature_expectations import discounted_feature_sum, feature_expectations
 from agents.policies import load_policy
+from agents.rl.ddpg import load_actor
+from agents.rl.networks import ActorPolicy
+from agents.rl.rewards import LinearFeatureReward
+from shepherd_cli.main import main
 from shepherd_phys.config import make_config
+from shepherd_phys.planner import PlannerShepherd
+from shepherd_phys.policies import StrombomShepherd
 
 
 def test_absorbing_goal_reward_pays_the_discounted_tail() -> None:
@@ -30,9 +40,6 @@ def test_absorbing_goal_reward_pays_the_discounted_tail() -> None:
 
 def test_goal_reward_return_matches_theta_dot_mu() -> None:
     """The DDPG return of an episode under the goal-feature reward is (w . mu - w . phi(s_0)) / gamma."""
-    from agents.irl.feature_expectations import discounted_feature_sum
-    from agents.rl.rewards import LinearFeatureReward
-
     gamma = 0.9
 
     def fmap(s):
@@ -90,9 +97,6 @@ def test_two_iterations_end_to_end(tiny_run) -> None:
 
 
 def test_every_iterations_actor_loads_from_the_checkpoint(tiny_run) -> None:
-    from agents.rl.ddpg import load_actor
-    from agents.rl.networks import ActorPolicy
-
     demos, _cfg, out, result, _ = tiny_run
     obs = demos.observations[:5]
     for i in (1, 2):
@@ -105,8 +109,6 @@ def test_every_iterations_actor_loads_from_the_checkpoint(tiny_run) -> None:
 
 
 def test_stop_reasons() -> None:
-    from agents.irl.al_irl import _stop_reason
-
     assert _stop_reason([40.0], 2.0, 0, 4) is None  # only pi_0 so far
     assert _stop_reason([40.0, 1.5], 2.0, 1, 4).startswith("t <= epsilon")
     assert _stop_reason([40.0, 20.0, 20.0], 2.0, 2, 4).startswith("no progress")
@@ -147,14 +149,9 @@ def test_resume_reads_a_checkpoint_saved_before_newer_config_fields(tiny_run) ->
 
 
 def test_noise_floor_is_zero_when_the_demos_are_the_mc_episodes(tiny_run) -> None:
-    from agents.irl.al_irl import noise_floor
-    from shepherd_phys.planner import PlannerShepherd
-
     _, cfg, _, result, env_config = tiny_run
     # demonstrations recorded on exactly the MC seeds: mu_E and the demonstrator's MC estimate coincide
     demos = record_demonstrations(env_config, n_episodes=cfg.mc_episodes, seed=cfg.mc_seed, progress=False)
-    from agents.irl.feature_expectations import feature_expectations
-
     mu_e = feature_expectations(result.feature_map, demos.episodes(), cfg.gamma, cfg.absorbing_goal)
     floor = noise_floor(demos, PlannerShepherd(env_config), result.feature_map, mu_e, cfg)
     assert floor["expert_vs_mc"] == pytest.approx(0.0, abs=1e-9)
@@ -169,7 +166,6 @@ def test_noise_floor_is_zero_when_the_demos_are_the_mc_episodes(tiny_run) -> Non
 def test_snapshot_selection_keeps_the_start_when_nothing_beats_it(success_guard: bool) -> None:
     """With the success guard a snapshot that loses success is never chosen over the starting actor,
     however high its w . mu; without it (the pure variant) the largest w . mu wins."""
-    from agents.irl.al_irl import _learn
 
     class FakeAgent:
         def __init__(self) -> None:
@@ -182,8 +178,6 @@ def test_snapshot_selection_keeps_the_start_when_nothing_beats_it(success_guard:
             self.n += steps
 
         def policy(self, name):
-            import torch
-
             return type(
                 "P", (), {"actor": type("A", (), {"state_dict": lambda _s, n=self.n: {"n": torch.tensor(n)}})()}
             )()
@@ -213,8 +207,6 @@ def test_snapshot_selection_keeps_the_start_when_nothing_beats_it(success_guard:
 def test_short_pure_run_brings_t_down(tmp_path) -> None:
     """The paper's variant (random pi_0, a fresh random-actor DDPG per iteration) on a small task:
     the first RL step's policy is closer to mu_E than the random policy, so t falls."""
-    from shepherd_phys.policies import StrombomShepherd
-
     env_config = make_config("open", n_sheep=3, max_steps=80)  # the demonstrator this check was measured with
     demos = record_demonstrations(env_config, StrombomShepherd(env_config), n_episodes=4, seed=0, progress=False)
     base = ALIRLConfig.pure()
@@ -233,8 +225,6 @@ def test_short_pure_run_brings_t_down(tmp_path) -> None:
 
 
 def test_selection_margin_picks_the_most_successful_then_fastest_policy_near_the_closest_mu() -> None:
-    from agents.irl.al_irl import _State
-
     def state(margin: float, success: list[float]) -> _State:
         distances, steps = [28.0, 4.48, 8.13, 9.52, 3.905], [1000.0, 231.3, 346.9, 639.8, 269.6]
         stats = [{"distance": d, "success_rate": s, "mean_steps": n} for d, s, n in zip(distances, success, steps)]
@@ -256,10 +246,6 @@ def test_selection_margin_picks_the_most_successful_then_fastest_policy_near_the
 
 
 def test_cli_passes_the_pure_and_es_variants_and_their_settings(tiny_run, tmp_path, monkeypatch, capsys) -> None:
-    import agents.irl.al_irl as al_irl
-    import agents.registry as registry
-    from shepherd_cli.main import main
-
     demos, *_ = tiny_run
     demos.save(tmp_path / "demos.npz")
     seen = {}

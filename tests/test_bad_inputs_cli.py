@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
 
+import shepherd_cli.commands as commands
+from agents.rl.ddpg import DDPG
 from shepherd_cli.main import MAX_SEED, main
+from shepherd_phys.rollout import summarise
+from shepherd_phys.video import VideoRecorder
 
 
 def _exit_code(argv: list[str]) -> int:
@@ -125,8 +130,6 @@ def test_video_paths_are_checked_before_any_episode(command, name, capsys, tmp_p
 
 
 def test_video_recorder_itself_refuses_a_bad_path(tmp_path):
-    from shepherd_phys.video import VideoRecorder
-
     for path in (tmp_path / "noext", Path("/dev/null"), tmp_path):
         with pytest.raises(ValueError, match="video"):
             VideoRecorder(path)
@@ -197,33 +200,29 @@ def test_read_only_out_is_refused_up_front(capsys, tmp_path):
 
 
 def test_simulate_with_no_episodes_has_no_summary():
-    from shepherd_phys.rollout import summarise
-
     with pytest.raises(ValueError, match="no episodes"):
         summarise([])
 
 
 def test_main_turns_expected_errors_into_one_line_but_lets_bugs_raise(capsys, monkeypatch):
-    import shepherd_cli.commands as simulate
-
     def bad_input(args):
         raise ValueError("first line\nsecond line")
 
-    monkeypatch.setattr(simulate, "simulate", bad_input)
+    monkeypatch.setattr(commands, "simulate", bad_input)
     assert main(["simulate"]) == 2
     assert _error_line(capsys) == "shepherd-phys simulate: error: first line second line"
 
     def missing_file(args):
         raise FileNotFoundError("nothing.npz: no such file")
 
-    monkeypatch.setattr(simulate, "simulate", missing_file)
+    monkeypatch.setattr(commands, "simulate", missing_file)
     assert main(["simulate"]) == 2
     assert "nothing.npz" in _error_line(capsys)
 
     def bug(args):
         raise ZeroDivisionError("a genuine bug")
 
-    monkeypatch.setattr(simulate, "simulate", bug)
+    monkeypatch.setattr(commands, "simulate", bug)
     with pytest.raises(ZeroDivisionError):
         main(["simulate"])
 
@@ -264,10 +263,6 @@ def test_resume_refuses_a_total_already_reached(ddpg_run, capsys):
 
 
 def test_resume_with_matching_or_no_flags_continues(ddpg_run, capsys, tmp_path):
-    import shutil
-
-    from agents.rl.ddpg import DDPG
-
     copy = tmp_path / "ck"
     shutil.copytree(ddpg_run, copy)
     assert main(["train", "ddpg", "--out", str(copy), "--steps", "80", "--resume", "--sheep", "3", "--seed", "2"]) == 0

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import zipfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from numpy.lib import format as npy_format
 
 from agents.checkpoint import MAX_BUFFER_SIZE, MAX_WIDTH, has_checkpoint, load_checkpoint, save_checkpoint
 from agents.data.demonstrations import Demonstrations, append_episode
+from agents.rl.ddpg import DDPG, DDPGConfig
 from agents.rl.networks import Actor
 from shepherd_cli.main import main
 from shepherd_phys.config import make_config
@@ -141,8 +143,6 @@ def test_out_of_space_or_non_finite_values_are_refused_on_load_and_on_append(tmp
 
 
 def _episode(**overrides):
-    from types import SimpleNamespace
-
     arrays = _demo_arrays()
     fields = {
         "observations": arrays["observations"],
@@ -219,8 +219,6 @@ def test_tampered_checkpoint_metadata_is_refused_before_allocation(tmp_path, cha
 
 @pytest.mark.parametrize("spec", ["bc", "ddpg"])
 def test_tampered_checkpoint_through_the_cli_is_one_line_and_exit_2(tmp_path, capsys, spec):
-    from agents.rl.ddpg import DDPG, DDPGConfig
-
     directory = tmp_path / "ck"
     if spec == "bc":
         _checkpoint(directory)

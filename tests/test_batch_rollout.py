@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from agents.data.demonstrations import Demonstrations, record_demonstrations
 from agents.evaluation.metrics import evaluate
 from agents.irl.feature_expectations import feature_expectations, policy_feature_expectations
 from agents.rl.networks import Actor, ActorPolicy, NumpyActor
@@ -77,8 +78,6 @@ def test_per_paddock_policies_match_the_single_env(policy_class):
 
 
 def test_demonstrations_are_the_single_env_episodes():
-    from agents.data.demonstrations import Demonstrations, record_demonstrations
-
     config = CONFIG.replace(max_steps=30)
     demos = record_demonstrations(config, n_episodes=5, seed=7, progress=False)
     single = single_env_episodes(config, PlannerShepherd(config), 5, seed=7)

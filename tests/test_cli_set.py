@@ -10,6 +10,12 @@ from typing import Any
 
 import pytest
 
+import shepherd_phys.env
+from agents.checkpoint import load_checkpoint
+from agents.data import teleop
+from agents.data.demonstrations import Demonstrations
+from agents.evaluation import metrics, reproduce
+from agents.rl.ddpg import DDPG
 from shepherd_cli.main import main
 from shepherd_phys.config import PRESETS, make_config
 from shepherd_phys.settings import parse_settings, parse_value, world_config
@@ -65,11 +71,11 @@ def bc_ck(tmp_path_factory: pytest.TempPathFactory, demos: Path) -> Path:
 @pytest.fixture
 def evaluated_in(monkeypatch) -> list[Any]:
     """The worlds ``evaluate`` runs its episodes in."""
-    from agents.evaluation import metrics
-
     seen = []
     real = metrics.evaluate
-    monkeypatch.setattr(metrics, "evaluate", lambda policy, env, **kw: seen.append(env) or real(policy, env, **kw))
+    monkeypatch.setattr(
+        metrics, "evaluate", lambda policy, env, *args, **kw: seen.append(env) or real(policy, env, *args, **kw)
+    )
     return seen
 
 
@@ -110,8 +116,6 @@ def test_settings_take_each_fields_shortest_name_and_build_the_world():
 
 
 def test_simulate_runs_in_the_world_it_is_given(monkeypatch, capsys):
-    import shepherd_phys.env
-
     seen = []
 
     class Spy(shepherd_phys.env.ShepherdEnv):
@@ -131,23 +135,17 @@ def test_simulate_runs_in_the_world_it_is_given(monkeypatch, capsys):
 
 
 def test_demos_are_recorded_in_the_world_they_are_given(demos):
-    from agents.data.demonstrations import Demonstrations
-
     config = Demonstrations.load(demos).env_config()
     _in_world(config)
     assert config.sheep.n_sheep == 3 and config.task.max_steps == 40
 
 
 def test_train_ddpg_and_bc_store_their_world_in_the_checkpoint(ddpg_ck, bc_ck):
-    from agents.checkpoint import load_checkpoint
-
     for ck, kind in ((ddpg_ck, "ddpg"), (bc_ck, "bc")):
         _in_world(load_checkpoint(ck, expected_kind=kind).env_config())
 
 
 def test_train_al_irl_learns_in_its_demonstrations_world(demos, bc_ck, tmp_path, capsys):
-    from agents.checkpoint import load_checkpoint
-
     out = tmp_path / "al"
     argv = ["train", "al-irl", "--demos", str(demos), "--out", str(out), "--bc", str(bc_ck), "--iterations", "1"]
     assert main([*argv, "--ddpg-steps", "64", "--mc-episodes", "1", "--no-progress", *WORLD]) == 0
@@ -172,8 +170,6 @@ def test_train_ddpg_resume_refuses_a_world_setting_that_differs(ddpg_ck, capsys)
 
 
 def test_teleop_session_runs_in_the_world_it_is_given(tmp_path, monkeypatch):
-    from agents.data import teleop
-
     class Started(Exception):
         """Stops run_teleop where the window would open."""
 
@@ -189,10 +185,6 @@ def test_teleop_session_runs_in_the_world_it_is_given(tmp_path, monkeypatch):
 
 
 def test_reproduce_records_its_demonstrations_in_the_world_every_row_then_uses(tmp_path, monkeypatch, evaluated_in):
-    from agents.checkpoint import load_checkpoint
-    from agents.data.demonstrations import Demonstrations
-    from agents.evaluation import reproduce
-
     class Started(Exception):
         """Stops the run once the command has built its config."""
 
@@ -249,8 +241,6 @@ def test_evaluate_in_another_world_warns_in_one_line_naming_both_values(ddpg_ck,
 
 
 def test_a_checkpoint_without_the_newer_world_fields_loads_with_its_presets_defaults(ddpg_ck, tmp_path, evaluated_in):
-    from agents.rl.ddpg import DDPG
-
     old = tmp_path / "old"
     shutil.copytree(ddpg_ck, old)
     header = json.loads((old / "checkpoint.json").read_text())

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+from argparse import Namespace
+
 import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
 from gymnasium import spaces
 
+from agents.checkpoint import save_checkpoint
 from agents.rl.ddpg import DDPG, PLAIN_DDPG, DDPGConfig, FlatAdam, load_actor
 from agents.rl.networks import Actor, ActorPolicy, Critic, MLPKernel, flatten_parameters
 from agents.rl.replay import ReplayMemory
 from agents.rl.rewards import EnvReward, LinearFeatureReward
+from shepherd_cli.commands import train_ddpg as cli_train
 
 
 class PointEnv:
@@ -311,18 +315,12 @@ def test_load_refuses_other_kinds_and_pickles(tmp_path):
     torch.save({"weight": torch.zeros(1), "obj": ActorPolicy}, tmp_path / "ck" / "critic.pt")
     with pytest.raises(ValueError, match="critic.pt"):
         DDPG.load(tmp_path / "ck", env_fn=PointEnv)
-    from agents.checkpoint import save_checkpoint
-
     save_checkpoint(tmp_path / "bc", "bc", {}, {"actor": agent.actor.module.state_dict()})
     with pytest.raises(ValueError, match="expected 'ddpg'"):
         DDPG.load(tmp_path / "bc", env_fn=PointEnv)
 
 
 def test_cli_train_writes_checkpoint_and_resumes(tmp_path, capsys):
-    from argparse import Namespace
-
-    from shepherd_cli.commands import train_ddpg as cli_train
-
     args = Namespace(out=str(tmp_path / "ddpg"), steps=160, seed=0, resume=False, sheep=3, preset="open", max_steps=10)
     assert cli_train(args) == 0  # 20 steps of 8 paddocks: 2 episodes each
     assert DDPG.load(tmp_path / "ddpg").global_step == 160

@@ -8,7 +8,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from agents.data.demonstrations import Demonstrations, append_episode
+from agents.data.demonstrations import Demonstrations, append_episode, record_demonstrations
+from shepherd_phys.builtin import builtin_policy
+from shepherd_phys.config import make_config
+from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.rollout import Episode, run_episodes
 
 CONFIG = {"task": {"max_steps": 50}, "sheep": {"n_sheep": 3}}
 
@@ -95,9 +99,6 @@ def test_pickled_file_is_refused(tmp_path) -> None:
 
 
 def test_record_from_the_heuristic_round_trips(tmp_path) -> None:
-    from agents.data.demonstrations import record_demonstrations
-    from shepherd_phys.config import make_config
-
     config = make_config("open", n_sheep=3, max_steps=20)
     demos = record_demonstrations(config, n_episodes=2, seed=7, progress=False)
     assert demos.policy_name == "planner" and list(demos.seeds) == [7, 8]
@@ -109,11 +110,6 @@ def test_record_from_the_heuristic_round_trips(tmp_path) -> None:
 
 @pytest.mark.parametrize(("n_dogs", "policy"), [(1, "strombom"), (2, "multi")])
 def test_episodes_are_the_recorded_episodes(tmp_path, n_dogs: int, policy: str) -> None:
-    from shepherd_phys.builtin import builtin_policy
-    from shepherd_phys.config import make_config
-    from shepherd_phys.env import ShepherdEnv
-    from shepherd_phys.rollout import Episode, run_episodes
-
     config = make_config(n_sheep=5, n_dogs=n_dogs, max_steps=60)
     recorded = run_episodes(ShepherdEnv(config), builtin_policy(policy, config), 2, seed=11, progress=False)
     path = tmp_path / "demos.npz"
@@ -140,9 +136,6 @@ def test_episodes_are_the_recorded_episodes(tmp_path, n_dogs: int, policy: str) 
 
 
 def test_an_episode_from_observations_of_the_wrong_shape_is_refused() -> None:
-    from shepherd_phys.config import make_config
-    from shepherd_phys.rollout import Episode
-
     with pytest.raises(ValueError, match=r"observations must be \(n, 6\)"):
         Episode.from_observations(
             np.zeros((3, 4), np.float32), np.zeros((2, 2), np.float32), np.zeros(2, np.float32), 0, True, make_config()

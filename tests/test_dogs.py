@@ -3,6 +3,7 @@ multi-dog heuristic, rendering, teleop; and the one-dog case bit for bit as befo
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -14,6 +15,13 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import shepherd_phys  # noqa: F401  (registers the env)
+from agents.bc import BCConfig, save_bc, train_bc
+from agents.data.demonstrations import Demonstrations, record_demonstrations
+from agents.data.teleop import TeleopConfig, team_action
+from agents.evaluation.metrics import evaluate
+from agents.irl.al_irl import ALIRLConfig, train_al_irl
+from agents.rl.ddpg import DDPG, DDPGConfig, load_actor
+from agents.rl.networks import ActorPolicy
 from shepherd_phys.builtin import builtin_policy
 from shepherd_phys.config import make_config
 from shepherd_phys.env import ShepherdEnv
@@ -292,8 +300,6 @@ def test_each_dog_is_drawn_in_its_own_colour():
 
 
 def test_teleop_person_steers_dog_0_the_heuristic_the_rest():
-    from agents.data.teleop import TeleopConfig, team_action
-
     cfg = TeleopConfig(out="unused.npz", n_dogs=3)
     env = ShepherdEnv(cfg.env_config())
     obs, _ = env.reset(seed=0)
@@ -307,14 +313,6 @@ def test_teleop_person_steers_dog_0_the_heuristic_the_rest():
 
 def test_bc_and_ddpg_train_on_a_two_dog_centralised_task(tmp_path):
     """The learning stack reads its sizes from the env and the data: (2, 8) observations, (2, 2) actions."""
-    from agents.bc import BCConfig, save_bc, train_bc
-    from agents.data.demonstrations import Demonstrations, record_demonstrations
-    from agents.evaluation.metrics import evaluate
-    from agents.rl.ddpg import DDPG, DDPGConfig, load_actor
-    from agents.rl.networks import ActorPolicy
-    from shepherd_phys.builtin import builtin_policy
-    from shepherd_phys.config import make_config
-
     cfg = make_config(n_dogs=2, n_sheep=5, max_steps=60)
     demos = record_demonstrations(cfg, builtin_policy("multi", cfg), n_episodes=2, seed=0, progress=False)
     assert demos.observations.shape[1:] == (2, 8) and demos.actions.shape[1:] == (2, 2)
@@ -341,13 +339,6 @@ def test_bc_and_ddpg_train_on_a_two_dog_centralised_task(tmp_path):
 def test_al_irl_trains_on_a_two_dog_centralised_task(tmp_path, pure):
     """AL-IRL takes any observation size: its features, demonstrations in replay (pure) and
     absorbing-goal test read (2, 8) observations; the returned policy acts for both dogs."""
-    import dataclasses
-
-    from agents.data.demonstrations import record_demonstrations
-    from agents.irl.al_irl import ALIRLConfig, train_al_irl
-    from shepherd_phys.builtin import builtin_policy
-    from shepherd_phys.config import make_config
-
     cfg = make_config(n_dogs=2, n_sheep=5, max_steps=60)
     demos = record_demonstrations(cfg, builtin_policy("multi", cfg), n_episodes=2, seed=0, progress=False)
     base = ALIRLConfig.pure() if pure else ALIRLConfig()

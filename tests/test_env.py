@@ -6,11 +6,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.seeding import np_random
 
 import shepherd_phys
 from shepherd_phys.config import make_config
-from shepherd_phys.env import ShepherdEnv, observation, progress_reward, sample_start
-from shepherd_phys.policies import StrombomShepherd
+from shepherd_phys.env import TRAIL_LENGTH, ShepherdEnv, observation, progress_reward, sample_start
+from shepherd_phys.policies import StrombomShepherd, policy_rng
 from shepherd_phys.rollout import run_episodes
 from shepherd_phys.strombom import Neighbours, as_complex, as_xy, pure_step
 
@@ -168,18 +169,12 @@ def test_heuristic_shepherd_herds_ten_sheep():
 
 
 def test_policy_noise_is_independent_of_the_env_stream():
-    from gymnasium.utils.seeding import np_random
-
-    from shepherd_phys.policies import policy_rng
-
     env_draws = np_random(7)[0].random(200)
     assert not np.intersect1d(env_draws, policy_rng(7).random(200)).size
     assert np.array_equal(policy_rng(7).random(5), policy_rng(7).random(5))
 
 
 def test_trails_are_bounded_so_long_episodes_do_not_grow_memory():
-    from shepherd_phys.env import TRAIL_LENGTH
-
     env = ShepherdEnv(n_sheep=2, max_steps=TRAIL_LENGTH + 50)
     env.reset(seed=0)
     for _ in range(TRAIL_LENGTH + 50):

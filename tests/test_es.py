@@ -15,11 +15,14 @@ from agents.bc import BCConfig
 from agents.data.demonstrations import record_demonstrations
 from agents.irl.al_irl import ALIRLConfig, LearnedReturn, train_al_irl
 from agents.irl.feature_expectations import discounted_feature_sum
+from agents.irl.features import RBFFeatureMap
 from agents.policies import load_policy
 from agents.rl.es import ESConfig, EvolutionStrategy, Population, minus_steps, play, rank_gradient
 from agents.rl.networks import Actor
+from agents.sweeps.jobs import JOBS, _al_irl_config
 from shepherd_phys.config import make_config
 from shepherd_phys.vector import ShepherdVectorEnv
+from tests.test_al_irl import RecordingLogger
 
 TINY_WORLD = make_config("open", n_sheep=3, max_steps=30)
 
@@ -143,8 +146,6 @@ def test_es_config_refuses_bad_seeds(bad) -> None:
 
 
 def test_learned_return_is_w_dot_the_discounted_feature_sum() -> None:
-    from agents.irl.features import RBFFeatureMap
-
     rng = np.random.default_rng(0)
     fmap = RBFFeatureMap.fit(rng.normal(size=(40, 6)) * 30, k=4, seed=0)
     cfg = ALIRLConfig(goal_feature=True)
@@ -208,8 +209,6 @@ def test_es_step_resumes_to_the_same_result(es_run, tmp_path) -> None:
 
 
 def test_es_step_logs_its_centre_every_iteration(es_run, tmp_path) -> None:
-    from tests.test_al_irl import RecordingLogger
-
     demos, cfg, *_ = es_run
     logger = RecordingLogger()
     train_al_irl(demos, cfg, tmp_path / "ckpt", progress=False, logger=logger)
@@ -238,8 +237,6 @@ def test_es_config_round_trips_through_the_checkpoint_dict() -> None:
 
 
 def test_a_sweep_cell_sets_the_es_step_and_its_budget() -> None:
-    from agents.sweeps.jobs import JOBS, _al_irl_config
-
     job = JOBS["al_irl"]
     cell = job.split({"rl_step": "es", "goal_feature": True, "es.iterations": 3, "es.sigma": 0.05})
     job.check(cell)

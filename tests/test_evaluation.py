@@ -10,10 +10,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.checkpoint import save_checkpoint
 from agents.evaluation.metrics import EvalResult, format_row
+from agents.evaluation.plots import (
+    plot_bc_loss,
+    plot_performance_profiles,
+    plot_reward_sources,
+    plot_saturation,
+    plot_t_over_seeds,
+    plot_trajectories,
+)
 from agents.policies import load_policy, parse_spec
+from agents.rl.networks import Actor
 from shepherd_phys.config import make_config
-from shepherd_phys.rollout import Episode
+from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.policies import StrombomShepherd
+from shepherd_phys.rollout import Episode, run_episodes
 
 
 def _episode(rewards: list[float], success: bool, seed: int) -> Episode:
@@ -65,9 +77,6 @@ def test_bad_spec_is_refused(spec: str) -> None:
 
 
 def test_missing_and_wrong_kind_checkpoints_are_refused(tmp_path: Path) -> None:
-    from agents.checkpoint import save_checkpoint
-    from agents.rl.networks import Actor
-
     cfg = make_config("open")
     with pytest.raises(ValueError, match="no such checkpoint"):
         load_policy(f"bc:{tmp_path / 'absent'}", cfg)
@@ -95,15 +104,6 @@ def test_builtin_policies_load() -> None:
 
 
 def test_figures_are_written(tmp_path: Path) -> None:
-    from agents.evaluation.plots import (
-        plot_bc_loss,
-        plot_performance_profiles,
-        plot_reward_sources,
-        plot_saturation,
-        plot_t_over_seeds,
-        plot_trajectories,
-    )
-
     cfg = make_config("gate")
     ep = _episode([0.1] * 30, True, 5000)
     paths = [
@@ -169,10 +169,6 @@ def test_evaluate_cli_json_on_three_strombom_episodes(tmp_path: Path) -> None:
         assert key in result
     assert result["episodes"] == 3
     assert result["per_episode"]["seeds"] == [5000, 5001, 5002]
-    from shepherd_phys.env import ShepherdEnv
-    from shepherd_phys.policies import StrombomShepherd
-    from shepherd_phys.rollout import run_episodes
-
     env = ShepherdEnv()
     direct = run_episodes(env, StrombomShepherd(env.config), 3, 5000, progress=False)
     assert result["success_rate"] == pytest.approx(np.mean([e.success for e in direct]))

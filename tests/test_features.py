@@ -7,9 +7,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from agents.data.demonstrations import record_demonstrations
 from agents.irl.feature_expectations import discounted_feature_sum, feature_expectations
 from agents.irl.features import RBFFeatureMap, rbf_sigma
 from agents.irl.projection import projection_init, projection_step
+from agents.rl.rewards import LinearFeatureReward
+from shepherd_phys.builtin import builtin_policy
+from shepherd_phys.config import make_config
 
 
 def _states(n: int = 400, seed: int = 0) -> np.ndarray:
@@ -191,11 +195,6 @@ def test_raw_units_leave_states_unscaled() -> None:
 def test_features_and_mu_on_two_dog_centralised_observations() -> None:
     """Fitted on (2, 8) observations of the ``multi`` team, the map scores them in that shape and
     flattened (DDPG's replay), and feature expectations are the discounted sums of its features."""
-    from agents.data.demonstrations import record_demonstrations
-    from agents.rl.rewards import LinearFeatureReward
-    from shepherd_phys.builtin import builtin_policy
-    from shepherd_phys.config import make_config
-
     cfg = make_config(n_dogs=2, n_sheep=5, max_steps=60)
     demos = record_demonstrations(cfg, builtin_policy("multi", cfg), n_episodes=2, seed=0, progress=False)
     fmap = RBFFeatureMap.fit(demos.observations, k=10, seed=0, n_init=1, normalised=True)

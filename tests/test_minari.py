@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from agents.data.demonstrations import record_demonstrations
+from agents.data.minari_data import export_minari
+from shepherd_cli.commands import load_demonstrations
+from shepherd_cli.main import main
+from shepherd_phys.config import make_config
 
 pytest.importorskip("minari")
 pytest.importorskip("h5py")
@@ -18,16 +25,10 @@ def datasets(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 
 def _demos():
-    from agents.data.demonstrations import record_demonstrations
-    from shepherd_phys.config import make_config
-
     return record_demonstrations(make_config(n_sheep=5, max_steps=150), n_episodes=3, seed=40, progress=False)
 
 
 def test_round_trip_keeps_every_array_exactly(datasets: Path) -> None:
-    from agents.data.minari_data import export_minari
-    from shepherd_cli.commands import load_demonstrations
-
     demos = _demos()
     assert not demos.successes.all() or demos.successes.any()  # both kinds of ending are possible here
     dataset = export_minari(demos, "shepherd/test-v0")
@@ -45,9 +46,6 @@ def test_round_trip_keeps_every_array_exactly(datasets: Path) -> None:
 
 
 def test_existing_and_missing_datasets_are_refused(datasets: Path) -> None:
-    from agents.data.minari_data import export_minari
-    from shepherd_cli.commands import load_demonstrations
-
     demos = _demos()
     export_minari(demos, "shepherd/once-v0")
     with pytest.raises(ValueError, match="already exists"):
@@ -57,8 +55,6 @@ def test_existing_and_missing_datasets_are_refused(datasets: Path) -> None:
 
 
 def test_cli_exports_and_trains_from_a_minari_dataset(datasets: Path) -> None:
-    from shepherd_cli.main import main
-
     out = datasets / "demos.npz"
     assert (
         main(
@@ -113,11 +109,6 @@ def test_cli_exports_and_trains_from_a_minari_dataset(datasets: Path) -> None:
     ],
 )
 def test_a_tampered_dataset_description_is_refused_in_one_line(datasets: Path, capsys, description, message) -> None:
-    import json
-
-    from agents.data.minari_data import export_minari
-    from shepherd_cli.main import main
-
     export_minari(_demos(), "shepherd/tampered-v0")
     path = datasets / "minari" / "shepherd" / "tampered-v0" / "data" / "metadata.json"
     metadata = json.loads(path.read_text())

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import shepherd_phys
+from shepherd_phys.env import ShepherdEnv
 
 pettingzoo_test = pytest.importorskip("pettingzoo.test")
 
@@ -32,8 +33,6 @@ def test_agents_observe_their_row_and_share_the_reward():
 
 
 def test_one_dog_parallel_env_replays_the_gymnasium_env():
-    from shepherd_phys.env import ShepherdEnv
-
     par, single = shepherd_phys.parallel_env(n_sheep=10), ShepherdEnv(n_sheep=10)
     obs, _ = par.reset(seed=9)
     ref, _ = single.reset(seed=9)

@@ -10,6 +10,8 @@ from hypothesis import strategies as st
 
 from shepherd_phys.config import Polygon, Segment, contact_slop, make_config, max_substep_motion
 from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.planner import PlannerShepherd
+from shepherd_phys.rollout import run_episode
 
 CONFIGS = st.fixed_dictionaries(
     {
@@ -133,9 +135,6 @@ def test_a_body_pushed_through_a_wall_is_put_back_inside(overrides, n_sheep, pre
 
 
 def test_the_wall_check_changes_no_default_episode():
-    from shepherd_phys.planner import PlannerShepherd
-    from shepherd_phys.rollout import run_episode
-
     for n_sheep in (10, 100):
         env = ShepherdEnv(n_sheep=n_sheep)
         for seed in range(3):

@@ -10,17 +10,18 @@ import numpy as np
 import pytest
 import torch
 
+from agents.bc import BCConfig
 from agents.checkpoint import load_checkpoint, save_checkpoint
+from agents.data.demonstrations import record_demonstrations
+from agents.policies import parse_spec
 from agents.registry import ALGORITHMS, KINDS, algorithm
+from shepherd_cli.main import build_parser
 from shepherd_phys.config import make_config
 
 ENV = make_config("open", n_sheep=3, max_steps=40)
 
 
 def test_the_registry_lists_every_kind_that_checkpoints_policy_specs_and_the_cli_accept(tmp_path) -> None:
-    from agents.policies import parse_spec
-    from shepherd_cli.main import build_parser
-
     assert KINDS == ("bc", "dagger", "ddpg", "al-irl") and set(KINDS) == set(ALGORITHMS)
     state = {"w": torch.zeros(2)}
     meta = {"env_config": ENV.to_dict(), "network": {"obs_dim": 6, "act_dim": 2, "hidden": [4], "obs_scale": 1.0}}
@@ -51,8 +52,6 @@ def test_the_registry_lists_every_kind_that_checkpoints_policy_specs_and_the_cli
 
 @pytest.fixture(scope="module")
 def demos():
-    from agents.data.demonstrations import record_demonstrations
-
     return record_demonstrations(ENV, n_episodes=3, seed=0, progress=False)
 
 
@@ -61,14 +60,10 @@ def _tiny_config(kind: str):
     if kind == "bc":
         return config(epochs=3)
     if kind == "dagger":
-        from agents.bc import BCConfig
-
         return config(bc=BCConfig(epochs=2), rounds=1, episodes=1, mc_episodes=1)
     ddpg = algorithm("ddpg").config()(learning_starts=64, buffer_size=2_000)
     if kind == "ddpg":
         return ddpg
-    from agents.bc import BCConfig
-
     return dataclasses.replace(
         config(),
         k=8,

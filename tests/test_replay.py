@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import pytest
 
+from agents.evaluation.metrics import evaluate
 from shepherd_phys.config import make_config
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.policies import StrombomShepherd
@@ -118,8 +119,6 @@ def test_set_state_refuses_malformed_states():
 
 
 def test_evaluate_episode_k_does_not_depend_on_the_first_seed_or_the_count():
-    from agents.evaluation.metrics import evaluate
-
     cfg = make_config("gate", n_sheep=10, max_steps=400)
     policy = StrombomShepherd(cfg)
     long = evaluate(policy, cfg, episodes=3, seed=5000, progress=False)

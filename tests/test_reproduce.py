@@ -11,7 +11,17 @@ import pytest
 
 from agents.evaluation import seed_stats
 from agents.evaluation.report import PAPER_TABLE_III, bar_checks, render_report
-from agents.evaluation.rows import DEFAULT_ROWS, LEARNED, ROWS, ReproduceConfig, checkpoint_dir, row_config
+from agents.evaluation.rows import (
+    DEFAULT_ROWS,
+    LEARNED,
+    ROWS,
+    ReproduceConfig,
+    checkpoint_dir,
+    demonstrator_label,
+    row_config,
+)
+from shepherd_cli.main import main
+from shepherd_phys.config import make_config
 
 
 @pytest.fixture(autouse=True)
@@ -48,8 +58,6 @@ def _training(t: list[float], herd: float = 1.0) -> dict:
 
 def _fake_results(hybrid_steps=(210.0, 212.0, 214.0), pure_t=(40.0, 20.0, 7.0)) -> dict:
     """Three training seeds; the demonstrator takes 220 steps; BC 230; hybrid and pure as given."""
-    from shepherd_phys.config import make_config
-
     steps = {
         "demonstrator": [220.0],
         "strombom": [230.0],
@@ -152,8 +160,6 @@ def test_with_seed_zero_is_the_row_config_and_every_seed_moves_the_training():
 
 
 def test_demonstrator_labels() -> None:
-    from agents.evaluation.rows import demonstrator_label
-
     assert demonstrator_label("planner") == "Demonstrator (planner)"
     assert demonstrator_label("strombom") == "Demonstrator (Strömbom heuristic)"
     assert demonstrator_label("human") == "Human"
@@ -161,8 +167,6 @@ def test_demonstrator_labels() -> None:
 
 @pytest.mark.slow
 def test_reproduce_quick_writes_every_file_and_resumes_without_retraining(tmp_path: Path) -> None:
-    from shepherd_cli.main import main
-
     out = tmp_path / "run"
     learned = [key for key in LEARNED if key in DEFAULT_ROWS]  # a default run: no opt-in row
     args = ["reproduce", "--quick", "--seeds", "1", "--out", str(out), "--no-progress"]  # 2 seeds: the gate run's test

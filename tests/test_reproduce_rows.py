@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
+from agents.data.demonstrations import Demonstrations, record_demonstrations
 from agents.evaluation import seed_stats
 from agents.evaluation.report import GATE_TARGETS, bar_checks
-from agents.evaluation.rows import LEARNED, OPT_IN, ROW, ReproduceConfig, task_seeds
+from agents.evaluation.rows import LEARNED, OPT_IN, QUICK, ROW, ReproduceConfig, row_config, task_seeds
+from agents.rl.es import ESConfig
 from shepherd_cli.main import main
 from shepherd_phys.config import make_config
 from tests.test_reproduce import _fake_results
@@ -76,8 +80,6 @@ def test_each_gate_target_can_fail(demo: float, success: float, steps: float, fa
 
 
 def test_dagger_is_a_row_only_when_asked_and_refuses_a_persons_demonstrations(tmp_path, capsys) -> None:
-    from agents.data.demonstrations import record_demonstrations
-
     assert "dagger" not in ReproduceConfig().rows and "dagger" in ReproduceConfig(rows=("dagger",)).rows
     world = make_config(n_sheep=3, max_steps=30)
     demos = record_demonstrations(world, n_episodes=2, seed=0, progress=False)
@@ -91,10 +93,6 @@ def test_dagger_is_a_row_only_when_asked_and_refuses_a_persons_demonstrations(tm
 
 @pytest.mark.slow
 def test_a_quick_gate_run_with_dagger_reports_its_success_target(tmp_path, capsys) -> None:
-    import json
-
-    from agents.data.demonstrations import Demonstrations
-
     out = tmp_path / "r"
     args = ["reproduce", "--quick", "--rows", "dagger", "--preset", "gate", "--demo-episodes", "2"]
     assert main([*args, "--out", str(out), "--no-progress"]) == 0
@@ -142,9 +140,6 @@ def test_the_es_hybrid_is_opt_in_and_judged_on_its_own_row() -> None:
 
 
 def test_the_es_rows_budget_reaches_its_config_and_bad_budgets_are_refused() -> None:
-    from agents.evaluation.rows import QUICK, row_config
-    from agents.rl.es import ESConfig
-
     cfg = row_config("al-irl-es", QUICK)
     assert cfg.rl_step == "es" and cfg.goal_feature and cfg.bc.epochs == QUICK.bc_epochs
     assert cfg.es == ESConfig(iterations=2, pairs=1, episodes=2, snapshot_every=1)  # the smoke run's tiny search

@@ -14,7 +14,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import ray
 
+from agents.data.minari_data import check_dataset_id, check_new_dataset, export_minari, import_minari
+from agents.ray_runtime import init_ray
 from agents.sweeps import sweep
 from agents.sweeps.jobs import CONTACT_COLUMNS, JOBS, METRICS, TIMINGS, get_job, run_cell
 from agents.sweeps.sweep import (
@@ -75,8 +78,6 @@ def _tree(root: Path) -> set[str]:
 
 @pytest.mark.parametrize("dataset_id", GOOD_IDS)
 def test_well_formed_minari_ids_pass(store: Path, dataset_id: str) -> None:
-    from agents.data.minari_data import check_dataset_id
-
     assert check_dataset_id(dataset_id) == dataset_id
 
 
@@ -84,8 +85,6 @@ def test_well_formed_minari_ids_pass(store: Path, dataset_id: str) -> None:
 def test_bad_minari_ids_are_refused_by_every_reader_and_writer_before_touching_disk(
     store: Path, tmp_path: Path, dataset_id: Any
 ) -> None:
-    from agents.data.minari_data import check_dataset_id, check_new_dataset, export_minari, import_minari
-
     before = _tree(tmp_path)
     for call in (check_dataset_id, check_new_dataset, import_minari, lambda i: export_minari(None, i)):
         with pytest.raises(ValueError, match="bad Minari dataset id") as info:
@@ -412,10 +411,6 @@ def test_finished_rows_reads_only_trustworthy_files_and_reports_the_rest_once(
 # -- one real sweep: forged rows are rerun, the genuine one is kept ---------------------------------
 @pytest.fixture(scope="module")
 def local_ray():
-    import ray
-
-    from agents.ray_runtime import init_ray
-
     init_ray(None, workers=2)
     yield
     ray.shutdown()

@@ -7,10 +7,11 @@ import sys
 import numpy as np
 import pytest
 
-from shepherd_cli.main import main
+from shepherd_cli.commands import evaluate as cli_evaluate
+from shepherd_cli.main import build_parser, main
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.policies import RandomPolicy, StrombomShepherd
-from shepherd_phys.rollout import Episode, run_episode
+from shepherd_phys.rollout import CONTACT_NAMES, Episode, run_episode
 
 
 def test_simulate_json_summary(capsys):
@@ -70,10 +71,6 @@ def test_simulate_records_a_video_that_reads_back(tmp_path, capsys):
 
 
 def test_episode_counts_contacts_per_kind_and_the_summaries_report_their_means(capsys):
-    from shepherd_cli.commands import evaluate as cli_evaluate
-    from shepherd_cli.main import build_parser
-    from shepherd_phys.rollout import CONTACT_NAMES
-
     env = ShepherdEnv(n_sheep=20, max_steps=60)
     policy = StrombomShepherd(env.config)
     episodes = []

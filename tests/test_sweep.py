@@ -4,18 +4,22 @@ failing cells, bad specs and the tables."""
 from __future__ import annotations
 
 import csv
+import dataclasses
+from pathlib import Path
 
 import pytest
 import ray
 
+from agents.irl.al_irl import ALIRLConfig
 from agents.ray_runtime import init_ray
-from agents.sweeps.jobs import CONTACT_COLUMNS, run_cell
+from agents.sweeps.jobs import CONTACT_COLUMNS, _al_irl_config, get_job, run_cell
 from agents.sweeps.sweep import (
     SweepSpec,
     aggregate,
     apply_flags,
     check_spec,
     expand,
+    load_spec,
     run_sweep,
     table_rows,
     wilson,
@@ -183,9 +187,6 @@ def test_flags_build_and_override_a_spec(tmp_path, capsys):
 
 
 def test_toml_dotted_keys_reach_nested_al_irl_settings(tmp_path):
-    from agents.sweeps.jobs import _al_irl_config, get_job
-    from agents.sweeps.sweep import load_spec
-
     path = tmp_path / "s.toml"
     path.write_text('job = "al_irl"\nseeds = [3]\n[fixed]\nbc.epochs = 2\nddpg.actor_lr = 1e-5\n[grid]\nk = [8]\n')
     spec = SweepSpec.from_dict(load_spec(path))
@@ -227,12 +228,6 @@ def test_wilson_interval():
 
 @pytest.mark.parametrize("name", ["contact_walls", "future_work"])
 def test_shipped_study_specs_are_valid(name):
-    import dataclasses
-    from pathlib import Path
-
-    from agents.irl.al_irl import ALIRLConfig
-    from agents.sweeps.sweep import load_spec
-
     if name == "future_work" and "sigma_scale" not in {f.name for f in dataclasses.fields(ALIRLConfig)}:
         pytest.skip("studies/future_work.toml varies ALIRLConfig.sigma_scale, which AL-IRL does not have yet")
     spec = SweepSpec.from_dict(load_spec(Path(__file__).resolve().parents[1] / "studies" / f"{name}.toml"))

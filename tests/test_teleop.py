@@ -18,17 +18,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.data import teleop
 from agents.data.demonstrations import Demonstrations, append_episode
 from agents.data.teleop import (
     TeleopSession,
     check_existing,
     choose_action,
+    first_seed,
     key_direction,
     pointer_action,
 )
 from shepherd_phys.config import make_config
 from shepherd_phys.env import ShepherdEnv
+from shepherd_phys.policies import RandomPolicy
 from shepherd_phys.render import Renderer
+from shepherd_phys.rollout import run_episode
+from shepherd_phys.team import MultiShepherd
 
 TELEOP = [sys.executable, "-m", "shepherd_cli", "teleop"]
 FRAME = 600  # TeleopConfig.frame_size
@@ -75,9 +80,6 @@ def test_frame_to_world_inverts_the_renderer_transform() -> None:
 
 
 def _short_episode(config, seed: int):
-    from shepherd_phys.policies import RandomPolicy
-    from shepherd_phys.rollout import run_episode
-
     env = ShepherdEnv(config.replace(max_steps=5))
     try:
         return run_episode(env, RandomPolicy(), seed)
@@ -277,8 +279,6 @@ def test_ctrl_c_keeps_the_finished_episodes(xdisplay: dict[str, str], tmp_path: 
 
 
 def test_first_seed_skips_every_seed_the_file_holds() -> None:
-    from agents.data.teleop import first_seed
-
     assert first_seed(0, 3, []) == 0
     assert first_seed(0, 3, [0, 1, 2]) == 3
     assert first_seed(10, 3, [0, 1, 2]) == 10  # no overlap: the requested seeds are free
@@ -286,8 +286,6 @@ def test_first_seed_skips_every_seed_the_file_holds() -> None:
 
 
 def test_rerun_on_an_existing_file_continues_at_the_next_unused_seed(tmp_path: Path, monkeypatch, capsys) -> None:
-    from agents.data import teleop
-
     config = make_config(max_steps=30)
     out = tmp_path / "human.npz"
     for seed in (0, 1):
@@ -314,8 +312,6 @@ def test_rerun_on_an_existing_file_continues_at_the_next_unused_seed(tmp_path: P
 def test_helper_dogs_follow_a_fresh_team_policy_every_episode(xdisplay: dict[str, str], tmp_path: Path) -> None:
     """With --dogs 3 the person steers dog 0; dogs 1 and 2 act as a team policy reset for each
     episode's seed would (the team policy keeps per-episode state, e.g. which sheep it collects)."""
-    from shepherd_phys.team import MultiShepherd
-
     out = tmp_path / "team.npz"
     _xdo(xdisplay, "mousemove", "60", str(FRAME - 60))
     args = ["--episodes", "2", "--seed", "3", "--dogs", "3", "--out", str(out), "--max-steps", "80", "--hz", "100"]

@@ -3,6 +3,7 @@ in another, a store that survives a killed training and distrusts what it did no
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 from pathlib import Path
@@ -11,7 +12,7 @@ import pytest
 
 from agents.sweeps.jobs import get_job, run_cell
 from agents.sweeps.policy_store import KEY_FILE, stored_policy
-from agents.sweeps.sweep import SweepSpec, check_spec, load_spec
+from agents.sweeps.sweep import SweepSpec, _record, check_spec, load_spec, write_outputs
 
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "contact_transfer.toml"
 
@@ -154,10 +155,6 @@ def test_shipped_contact_transfer_study_is_every_combination_over_five_seeds():
 
 
 def test_the_studys_table_and_figure_come_from_the_sweeps_summary(tmp_path):
-    import importlib.util
-
-    from agents.sweeps.sweep import _record, write_outputs
-
     spec = SweepSpec.from_dict(
         {
             "job": "transfer",

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_action_space, check_observation_sp
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from shepherd_phys import ENV_ID
-from shepherd_phys.config import make_config
+from shepherd_phys.config import gate_obstacles, make_config
 from shepherd_phys.env import ShepherdEnv
 from shepherd_phys.policies import StrombomShepherd
 from shepherd_phys.vector import ShepherdVectorEnv
@@ -62,8 +62,6 @@ def test_random_actions_play_the_single_env_episodes_bit_for_bit(kwargs):
 def test_a_body_put_back_inside_is_put_back_alike_in_the_batch():
     """A crowd that one solver iteration lets through a thin gate fence: the batched env's put-back
     puts bodies back exactly as the single env's does."""
-    from shepherd_phys.config import gate_obstacles
-
     seed = 0
     vec, ref = make_pair(1, n_sheep=200, preset="gate", iterations=1, obstacles=gate_obstacles(radius=0.05))
     rng = np.random.default_rng(seed)
