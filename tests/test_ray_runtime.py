@@ -24,6 +24,8 @@ import pytest
 from agents import ray_runtime
 from agents.ray_runtime import init_ray, run_tasks
 
+pytestmark = pytest.mark.xdist_group("ray")  # starts an embedded Ray (tests/conftest.py)
+
 ray = pytest.importorskip("ray")
 ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # Ray's workers cannot import this test file
 REPO = Path(__file__).resolve().parents[1]

@@ -23,6 +23,8 @@ from agents.evaluation.rows import (
 from shepherd_cli.main import main
 from shepherd_phys.config import make_config
 
+pytestmark = pytest.mark.xdist_group("ray")  # starts an embedded Ray (tests/conftest.py)
+
 
 @pytest.fixture(autouse=True)
 def _fewer_bootstrap_draws(monkeypatch):

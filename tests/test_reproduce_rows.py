@@ -15,6 +15,8 @@ from shepherd_cli.main import main
 from shepherd_phys.config import make_config
 from tests.test_reproduce import _fake_results
 
+pytestmark = pytest.mark.xdist_group("ray")  # starts an embedded Ray (tests/conftest.py)
+
 
 @pytest.fixture(autouse=True)
 def _fewer_bootstrap_draws(monkeypatch):

@@ -416,6 +416,7 @@ def local_ray():
     ray.shutdown()
 
 
+@pytest.mark.xdist_group("ray")  # starts an embedded Ray (tests/conftest.py)
 def test_a_resumed_sweep_reruns_forged_rows_and_keeps_genuine_ones(
     local_ray: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

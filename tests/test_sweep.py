@@ -26,6 +26,8 @@ from agents.sweeps.sweep import (
 )
 from shepherd_cli.main import main
 
+pytestmark = pytest.mark.xdist_group("ray")  # starts an embedded Ray (tests/conftest.py)
+
 
 @pytest.fixture(scope="module")
 def local_ray():
