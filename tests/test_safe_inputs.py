@@ -311,7 +311,7 @@ FORGERIES = {
     "an injected column": _set("n_sheep", 777),
     "an unknown key": _set("note", "x"),
     # missing keys
-    **{f"no {k}": _drop(k) for k in (*sweep.ROW_KEYS - {"fingerprint"}, *METRICS, CONTACT_COLUMNS[0])},
+    **{f"no {k}": _drop(k) for k in (*sorted(sweep.ROW_KEYS - {"fingerprint"}), *METRICS, CONTACT_COLUMNS[0])},
     # malformed numbers
     **{
         f"{k} = {v!r}": _set(k, v)
